@@ -1,0 +1,61 @@
+"""Exceptions and warnings raised by osimcal.
+
+Every error names the file, and where known the XML line, the component and the value that is
+wrong, so that a user can find the problem without reading our code.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "OsimcalError",
+    "OsimParseError",
+    "UnsupportedComponentError",
+    "MocapFormatError",
+    "ConfigError",
+    "OsimcalWarning",
+]
+
+
+class OsimcalError(Exception):
+    """Base class of every error osimcal raises on purpose."""
+
+
+class OsimParseError(OsimcalError, ValueError):
+    """A model, marker-set or setup file that cannot be read.
+
+    Parameters
+    ----------
+    path : file the problem is in.
+    message : what is wrong, naming the component.
+    line : source line of the offending XML element, when known.
+    """
+
+    def __init__(self, path, message: str, line: int | None = None):
+        self.path = str(path)
+        self.line = line
+        self.message = message
+        where = f"{self.path}:{line}" if line else self.path
+        super().__init__(f"{where}: {message}")
+
+
+class UnsupportedComponentError(OsimParseError):
+    """A component type osimcal does not model (for example a ScapulothoracicJoint)."""
+
+
+class MocapFormatError(OsimcalError, ValueError):
+    """A motion-capture or motion file (.trc, .c3d, .mot, .sto) that cannot be read."""
+
+    def __init__(self, path, message: str, line: int | None = None):
+        self.path = str(path)
+        self.line = line
+        self.message = message
+        where = f"{self.path}:{line}" if line else self.path
+        super().__init__(f"{where}: {message}")
+
+
+class ConfigError(OsimcalError, ValueError):
+    """A bad option value: names the option, the value and what is allowed."""
+
+
+class OsimcalWarning(UserWarning):
+    """A data problem osimcal works around (missing marker, missing mesh, unit guess...)."""

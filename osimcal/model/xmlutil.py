@@ -1,0 +1,79 @@
+"""Small readers of OpenSim XML values (lxml elements): numbers, booleans, names.
+
+OpenSim writes values as whitespace-separated text that may be padded (``<location> 1 0 0 </location>``)
+and interleaves comments with elements; these helpers skip comments and name the file and line in
+every error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import OsimParseError
+
+__all__ = ["elements", "child", "text_of", "floats_of", "float_of", "bool_of", "describe"]
+
+
+def elements(parent):
+    """Child elements of `parent`, skipping comments and processing instructions."""
+    if parent is None:
+        return []
+    return [c for c in parent if isinstance(c.tag, str)]
+
+
+def child(parent, tag: str):
+    """First child element with this tag, or None."""
+    if parent is None:
+        return None
+    for c in parent:
+        if c.tag == tag:
+            return c
+    return None
+
+
+def describe(element) -> str:
+    """`<Tag name="...">` for error messages."""
+    name = element.get("name")
+    return f"<{element.tag} name=\"{name}\">" if name is not None else f"<{element.tag}>"
+
+
+def text_of(parent, tag: str, default: str | None = None) -> str | None:
+    """Stripped text of the child `tag`, or `default` when absent or empty."""
+    c = child(parent, tag)
+    if c is None or c.text is None or not c.text.strip():
+        return default
+    return c.text.strip()
+
+
+def floats_of(parent, tag: str, n: int | None, default, path) -> np.ndarray:
+    """The child `tag` as a float array (of length n when n is given), or `default`."""
+    c = child(parent, tag)
+    if c is None or c.text is None or not c.text.strip():
+        if default is None:
+            raise OsimParseError(path, f"{describe(parent)} has no <{tag}>", parent.sourceline)
+        return np.array(default, dtype=float)
+    try:
+        values = np.array([float(v) for v in c.text.split()], dtype=float)
+    except ValueError:
+        raise OsimParseError(path, f"{describe(parent)} <{tag}> is not numeric: '{c.text.strip()}'", c.sourceline) from None
+    if n is not None and values.size != n:
+        raise OsimParseError(path, f"{describe(parent)} <{tag}> needs {n} numbers, has {values.size}", c.sourceline)
+    return values
+
+
+def float_of(parent, tag: str, default: float | None, path) -> float:
+    """The child `tag` as one float, or `default`."""
+    return float(floats_of(parent, tag, 1, None if default is None else [default], path)[0])
+
+
+def bool_of(parent, tag: str, default: bool, path) -> bool:
+    """The child `tag` as a boolean ('true'/'false', case-insensitive)."""
+    value = text_of(parent, tag)
+    if value is None:
+        return default
+    low = value.lower()
+    if low in ("true", "1"):
+        return True
+    if low in ("false", "0"):
+        return False
+    raise OsimParseError(path, f"{describe(parent)} <{tag}> is not a boolean: '{value}'", child(parent, tag).sourceline)

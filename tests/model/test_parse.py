@@ -1,0 +1,158 @@
+"""Reading .osim models: structure, motion types and 3.x files against OpenSim; bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from osimcal.errors import OsimParseError, UnsupportedComponentError
+from osimcal.model import load_model
+from tests.builders import COORDINATE_NAMES, OpenSimOracle, legacy_model_30000, random_poses, two_body_model
+
+MOTION_TYPES = {1: "rotational", 2: "translational", 3: "coupled"}
+
+
+def _opensim_motion_types(osim, path, marker_set=None):
+    model = osim.Model(str(path))
+    model.initSystem()
+    cs = model.getCoordinateSet()
+    return {cs.get(i).getName(): MOTION_TYPES[int(cs.get(i).getMotionType())] for i in range(cs.getSize())}
+
+
+@pytest.mark.parametrize("case,name", [("gait2392", "gait2392_simbody.osim"), ("arm26", "arm26.osim"), ("leg39", "leg39.osim")])
+def test_structure_and_motion_types_match_opensim(osim, shared, case, name):
+    path = shared(case, name)
+    model = load_model(path)
+    theirs = _opensim_motion_types(osim, path)
+    assert {c.name: c.motion_type for c in model.coordinates} == theirs
+    om = osim.Model(str(path))
+    assert len(model.bodies) == om.getBodySet().getSize()
+    assert len(model.joints) == om.getJointSet().getSize()
+    # coordinate order as OpenSim lists them (the column order of its .mot files)
+    cs = om.getCoordinateSet()
+    assert model.coordinate_names == [cs.get(i).getName() for i in range(cs.getSize())]
+    for b in model.bodies:
+        ob = om.getBodySet().get(b.name)
+        assert b.mass == pytest.approx(ob.getMass(), rel=1e-15)
+        assert b.parent == -1 or b.parent < model.body_index(b.name)
+
+
+def test_motion_type_rules_for_custom_joints(osim, tmp_path):
+    """Slope-1 linear functions decide rotational/translational; anything else is coupled."""
+    from tests.builders import DEFAULT_B2_AXES, linear, simm_spline
+
+    axes = list(DEFAULT_B2_AXES)
+    axes[0] = ("k", (0, 0, 1), linear(1.0, 0.3))  # slope 1 with an intercept
+    axes[1] = ("u", (1, 0, 0), linear(2.0, 0.0))  # slope 2: coupled
+    axes[3] = ("v", (1, 0, 0), linear(1.0, 0.0))  # translation with slope 1
+    axes[4] = ("w", (0, 1, 0), simm_spline([-1, 0, 1], [0, 1, 0]))  # spline only: coupled
+    path = tmp_path / "m.osim"
+    path.write_text(two_body_model("PinJoint", b2_axes=axes, b2_coordinates=["k", "u", "v", "w"]))
+    ours = {c.name: c.motion_type for c in load_model(path).coordinates}
+    assert ours == _opensim_motion_types(osim, path)
+
+
+def test_marker_set_file_is_merged(shared):
+    model = load_model(shared("gait2392", "gait2392_simbody.osim"), markers=shared("gait2392", "gait2392_Scale_MarkerSet.xml"))
+    assert len(model.markers) == 39
+    sternum = model.markers[model.marker_index("Sternum")]
+    assert sternum.frame == "/bodyset/torso"
+    np.testing.assert_allclose(sternum.location, [0.07, 0.30, 0.0])
+    assert sternum.fixed is False
+
+
+def test_legacy_3x_model_matches_opensim_and_its_conversion(osim, tmp_path):
+    old = tmp_path / "legacy.osim"
+    old.write_text(legacy_model_30000())
+    model = load_model(old)
+    assert model.version == 30000
+    assert model.coordinate_names == ["a", "b", "c", "k"]
+    q = random_poses(model, 30, seed=11)
+    # OpenSim reads the 3.x file itself ...
+    oracle = OpenSimOracle(osim, old)
+    # ... and its own 4.x conversion must give the same kinematics through our 4.x reader.
+    converted = tmp_path / "converted.osim"
+    oracle.model.printToXML(str(converted))
+    model4 = load_model(converted)
+    assert model4.version >= 40000
+    np.testing.assert_allclose(model4.marker_positions(q), model.marker_positions(q), atol=1e-12)
+    ours = model.marker_positions(q)
+    for k in range(q.shape[0]):
+        oracle.pose(dict(zip(model.coordinate_names, q[k])))
+        np.testing.assert_allclose(ours[k], oracle.marker_positions(model.marker_names), atol=1e-9)
+
+
+def _write(tmp_path, text, name="bad.osim"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_malformed_xml_names_file_and_line(tmp_path):
+    text = two_body_model("PinJoint").replace("</BodySet>", "</BodySetX>", 1)
+    path = _write(tmp_path, text)
+    with pytest.raises(OsimParseError) as err:
+        load_model(path)
+    assert str(path) in str(err.value) and "malformed XML" in str(err.value) and err.value.line
+
+
+def test_unknown_joint_type(tmp_path):
+    text = two_body_model("PinJoint").replace("PinJoint", "ScapulothoracicJoint")
+    with pytest.raises(UnsupportedComponentError, match=r"ScapulothoracicJoint.*j1|j1.*ScapulothoracicJoint"):
+        load_model(_write(tmp_path, text))
+
+
+def test_unknown_function_type(tmp_path):
+    text = two_body_model("PinJoint").replace("<LinearFunction", "<FancyFunction").replace("</LinearFunction>", "</FancyFunction>")
+    with pytest.raises(UnsupportedComponentError, match="FancyFunction"):
+        load_model(_write(tmp_path, text))
+
+
+def test_joint_with_missing_body(tmp_path):
+    text = two_body_model("PinJoint").replace("<socket_parent>/bodyset/b2</socket_parent>", "<socket_parent>/bodyset/nobody</socket_parent>")
+    with pytest.raises(OsimParseError, match="nobody") as err:
+        load_model(_write(tmp_path, text))
+    assert err.value.line is not None
+
+
+def test_marker_on_unknown_frame(tmp_path):
+    text = two_body_model("PinJoint").replace("<socket_parent_frame>/bodyset/b2</socket_parent_frame>", "<socket_parent_frame>/bodyset/b9</socket_parent_frame>")
+    with pytest.raises(OsimParseError, match=r"m_b2.*b9") as err:
+        load_model(_write(tmp_path, text))
+    assert err.value.line is not None
+
+
+def test_coordinate_referenced_but_not_defined(tmp_path):
+    text = two_body_model("PinJoint", b2_coordinates=["other"])
+    with pytest.raises(OsimParseError, match=r"'k'"):
+        load_model(_write(tmp_path, text))
+
+
+def test_cycle_in_tree(tmp_path):
+    # b1 hangs from b2 and b2 from b1: no body reaches the ground
+    text = two_body_model("PinJoint").replace("<socket_parent>/ground</socket_parent>", "<socket_parent>/bodyset/b2</socket_parent>")
+    with pytest.raises(OsimParseError, match="cycle|not connected"):
+        load_model(_write(tmp_path, text))
+
+
+def test_missing_file_is_reported(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_model(tmp_path / "nothing.osim")
+
+
+def test_info_cli(shared, capsys):
+    from osimcal.cli import main
+
+    assert main(["info", str(shared("arm26", "arm26.osim")), "--json"]) == 0
+    import json
+
+    info = json.loads(capsys.readouterr().out)
+    assert [c["name"] for c in info["coordinates"]] == ["r_shoulder_elev", "r_elbow_flex"]
+    assert info["dof"] == 2 and len(info["markers"]) == 3
+    assert main(["info", str(shared("arm26", "arm26.osim")) + ".missing"]) == 2
+
+
+def test_every_joint_type_parses(tmp_path):
+    for joint_type, names in COORDINATE_NAMES.items():
+        model = load_model(_write(tmp_path, two_body_model(joint_type, extra_joint_xml="<radii_x_y_z>1 1 1</radii_x_y_z>" if joint_type == "EllipsoidJoint" else ""), f"{joint_type}.osim"))
+        assert model.coordinate_names == [f"j1_{n}" for n in names] + ["k"]
