@@ -29,6 +29,8 @@ def require_opensim():
         import opensim  # noqa: PLC0415
     except ImportError:
         pytest.skip("opensim 4.6 is not installed (pip install -e '.[test]'); oracle test skipped")
+    opensim.Logger.removeFileSink()  # no opensim.log in the working directory
+    opensim.Logger.setLevelString("error")
     return opensim
 
 

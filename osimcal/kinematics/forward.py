@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .transforms import axis_rotation, invert
+from .transforms import axis_rotation, invert, skew
 
 __all__ = [
     "apply_couplers",
@@ -65,91 +65,185 @@ def coupling_jacobian(model, q) -> np.ndarray:
 class KinematicState:
     """Poses and (optionally) spatial Jacobians of all bodies for N frames.
 
-    poses : (N, B + 1, 4, 4) X_G_B; the last entry is the ground (identity), so that index -1
-        (GROUND) addresses it.
+    R, p : (N, B + 1, 3, 3) and (N, B + 1, 3): rotation and origin of each body in ground; the
+        last entry is the ground (identity), so that index -1 (GROUND) addresses it.
     W, V : (N, B + 1, n_independent, 3) angular and linear Jacobian parts per body (ground last,
         zero), or None when not requested: a point x fixed on body b moves as W_b x x + V_b.
     q : the coupled coordinates (N, n_coordinates).
     """
 
-    poses: np.ndarray
+    R: np.ndarray
+    p: np.ndarray
     q: np.ndarray
     W: np.ndarray | None = None
     V: np.ndarray | None = None
 
+    @property
+    def poses(self) -> np.ndarray:
+        """X_G_B (N, B + 1, 4, 4)."""
+        X = np.zeros(self.R.shape[:2] + (4, 4))
+        X[..., :3, :3] = self.R
+        X[..., :3, 3] = self.p
+        X[..., 3, 3] = 1.0
+        return X
 
-def _joint_motion(joint, q, need_jacobian):
-    """X_F_M (N, 4, 4) and, if asked, the generators of the six axes in F and axis values' slopes."""
-    n_frames = q.shape[0]
-    R = np.broadcast_to(np.eye(3), (n_frames, 3, 3))
-    rotation_axes_F = []  # axis i expressed in F (after the preceding rotations)
-    translation = np.zeros((n_frames, 3))
-    slopes = []  # d value / d q[coordinate], (N,), per axis
-    for ax in joint.axes:
-        x = q[:, ax.coordinate] if ax.coordinate >= 0 else np.zeros(n_frames)
-        value = np.broadcast_to(ax.function(x), (n_frames,))
-        if need_jacobian:
-            slopes.append(np.broadcast_to(ax.function.deriv(x), (n_frames,)) if ax.coordinate >= 0 else None)
-        if ax.kind == "rotation":
-            if need_jacobian:
-                rotation_axes_F.append(R @ ax.axis)
-            if ax.coordinate >= 0 or np.any(value != 0.0):
-                R = R @ axis_rotation(ax.axis, value)
+
+@dataclass(frozen=True)
+class _Rotation:
+    """A coordinate-driven rotation: R = P + Q cos(v) + S sin(v) for the unit axis."""
+
+    coordinate: int
+    function: object  # None for the identity LinearFunction(1, 0)
+    axis: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    S: np.ndarray
+
+
+@dataclass(frozen=True)
+class _JointPlan:
+    parent: int
+    ops: tuple  # _Rotation or fixed (3, 3) rotation matrices, in order
+    t_fixed: np.ndarray
+    translations: tuple  # (coordinate, function or None, axis)
+    radii: np.ndarray | None
+    R_P_F: np.ndarray
+    p_P_F: np.ndarray
+    R_M_B: np.ndarray
+    p_M_B: np.ndarray
+
+
+def build_plan(model) -> tuple:
+    """Per-joint evaluation plans (constant axes folded, identity functions skipped), and for
+    each coordinate the independent columns it depends on."""
+    from ..model.functions import LinearFunction
+
+    plans = []
+    for joint in model.joints:
+        ops, t_fixed, translations = [], np.zeros(3), []
+        for ax in joint.axes:
+            identity = isinstance(ax.function, LinearFunction) and ax.function.is_identity
+            constant = float(np.asarray(ax.function(np.zeros(1)))[0]) if ax.coordinate < 0 else None
+            if ax.kind == "rotation":
+                if constant is not None:
+                    if constant != 0.0:
+                        ops.append(axis_rotation(ax.axis, constant))
+                    continue
+                P = np.outer(ax.axis, ax.axis)
+                ops.append(_Rotation(ax.coordinate, None if identity else ax.function, ax.axis, P, np.eye(3) - P, skew(ax.axis)))
+            elif constant is not None:
+                t_fixed = t_fixed + constant * ax.axis
+            else:
+                translations.append((ax.coordinate, None if identity else ax.function, ax.axis))
+        merged = []
+        for op in ops:  # fold consecutive fixed rotations
+            if merged and not isinstance(op, _Rotation) and not isinstance(merged[-1], _Rotation):
+                merged[-1] = merged[-1] @ op
+            else:
+                merged.append(op)
+        X_M_B = invert(joint.X_B_M)
+        plans.append(_JointPlan(joint.parent, tuple(merged), t_fixed, tuple(translations), joint.ellipsoid_radii,
+                                joint.X_P_F[:3, :3].copy(), joint.X_P_F[:3, 3].copy(), X_M_B[:3, :3], X_M_B[:3, 3]))
+    position = {c: k for k, c in enumerate(model.independent)}
+    columns = {c: (position[c],) for c in position}
+    for cp in model.couplers:
+        columns[cp.dependent] = columns.get(cp.independent, ())
+    return tuple(plans), columns
+
+
+def _mv(R, v):
+    """R (..., 3, 3) times v (..., 3)."""
+    return (R @ v[..., None])[..., 0]
+
+
+def cross(a, b):
+    """Cross product along the last axis (a faster np.cross for (..., 3) arrays)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _joint_rotation(plan, q, jacobian):
+    """R_F_M (N, 3, 3) or (3, 3), and for each coordinate rotation its op and axis in F."""
+    R_F_M = None
+    axes = []
+    for op in plan.ops:
+        if isinstance(op, _Rotation):
+            x = q[:, op.coordinate]
+            value = x if op.function is None else op.function(x)
+            if jacobian:
+                axes.append((op, op.axis if R_F_M is None else _mv(R_F_M, op.axis)))
+            Rv = op.P + op.Q * np.cos(value)[:, None, None] + op.S * np.sin(value)[:, None, None]
         else:
-            translation = translation + value[:, None] * ax.axis
-    if joint.ellipsoid_radii is not None:
-        translation = translation + joint.ellipsoid_radii * R[:, :, 2]
-    X = np.zeros((n_frames, 4, 4))
-    X[:, :3, :3] = R
-    X[:, :3, 3] = translation
-    X[:, 3, 3] = 1.0
-    return X, rotation_axes_F, slopes
+            Rv = op
+        R_F_M = Rv if R_F_M is None else R_F_M @ Rv
+    return (np.eye(3) if R_F_M is None else R_F_M), axes
 
 
 def kinematic_state(model, q, *, jacobian: bool = False, couple: bool = True) -> KinematicState:
     """Body poses for coordinates q (N, n_coordinates); with `jacobian`, body Jacobians too."""
     q = apply_couplers(model, q) if couple else _as_frames(model, q)
-    n_frames = q.shape[0]
-    n_bodies = len(model.bodies)
-    poses = np.empty((n_frames, n_bodies + 1, 4, 4))
-    poses[:, -1] = np.eye(4)
+    plans, columns = model.kinematic_plan
+    n_frames, n_bodies = q.shape[0], len(model.bodies)
+    R_all = np.empty((n_frames, n_bodies + 1, 3, 3))
+    p_all = np.empty((n_frames, n_bodies + 1, 3))
+    R_all[:, -1] = np.eye(3)
+    p_all[:, -1] = 0.0
     W = V = D = None
     if jacobian:
         n_ind = model.independent.size
         W = np.zeros((n_frames, n_bodies + 1, n_ind, 3))
         V = np.zeros((n_frames, n_bodies + 1, n_ind, 3))
-        D = coupling_jacobian(model, q)
-    for b, joint in enumerate(model.joints):
-        X_F_M, rot_axes_F, slopes = _joint_motion(joint, q, jacobian)
-        X_G_F = poses[:, joint.parent] @ joint.X_P_F
-        X_G_M = X_G_F @ X_F_M
-        poses[:, b] = X_G_M @ invert(joint.X_B_M)
+        D = coupling_jacobian(model, q) if model.couplers else None
+    for b, plan in enumerate(plans):
+        R_F_M, rotation_axes = _joint_rotation(plan, q, jacobian)
+        t = np.broadcast_to(plan.t_fixed, (n_frames, 3))
+        for c, function, axis in plan.translations:
+            x = q[:, c]
+            t = t + (x if function is None else function(x))[:, None] * axis
+        z_M = np.broadcast_to(R_F_M, (n_frames, 3, 3))[:, :, 2] if plan.radii is not None else None
+        if plan.radii is not None:
+            t = t + plan.radii * z_M
+        R_G_P, p_G_P = R_all[:, plan.parent], p_all[:, plan.parent]
+        R_G_F = R_G_P @ plan.R_P_F
+        p_G_F = _mv(R_G_P, plan.p_P_F) + p_G_P
+        R_G_M = R_G_F @ R_F_M
+        p_G_M = _mv(R_G_F, t) + p_G_F
+        R_all[:, b] = R_G_M @ plan.R_M_B
+        p_all[:, b] = _mv(R_G_M, plan.p_M_B) + p_G_M
         if not jacobian:
             continue
-        W[:, b] = W[:, joint.parent]
-        V[:, b] = V[:, joint.parent]
-        R_G_F = X_G_F[:, :3, :3]
-        origin = X_G_M[:, :3, 3]
-        k_rot = 0
-        for ax, slope in zip(joint.axes, slopes):
-            if ax.kind == "rotation":
-                axis_F = rot_axes_F[k_rot]
-                k_rot += 1
-            if slope is None:
-                continue
-            dvalue = slope[:, None] * D[:, ax.coordinate, :]  # (N, n_ind)
-            if ax.kind == "rotation":
-                w = np.einsum("nij,nj->ni", R_G_F, axis_F)
-                linear = -np.cross(w, origin)
-                if joint.ellipsoid_radii is not None:
-                    moved = joint.ellipsoid_radii * np.cross(axis_F, X_F_M[:, :3, 2])
-                    linear = linear + np.einsum("nij,nj->ni", R_G_F, moved)
-                W[:, b] += dvalue[:, :, None] * w[:, None, :]
-                V[:, b] += dvalue[:, :, None] * linear[:, None, :]
-            else:
-                t = R_G_F @ ax.axis
-                V[:, b] += dvalue[:, :, None] * t[:, None, :]
-    return KinematicState(poses, q, W, V)
+        W[:, b] = W[:, plan.parent]
+        V[:, b] = V[:, plan.parent]
+        for op, axis_F in rotation_axes:
+            w = _mv(R_G_F, axis_F)
+            linear = -cross(w, p_G_M)
+            if plan.radii is not None:
+                linear = linear + _mv(R_G_F, plan.radii * cross(axis_F, z_M))
+            _accumulate(W[:, b], V[:, b], w, linear, op.coordinate, op.function, q, columns, D)
+        for c, function, axis in plan.translations:
+            _accumulate(W[:, b], V[:, b], None, _mv(R_G_F, axis), c, function, q, columns, D)
+    return KinematicState(R_all, p_all, q, W, V)
+
+
+def _accumulate(W_b, V_b, w, linear, coordinate, function, q, columns, D):
+    """Add one axis' generator times d value / d q_independent to a body's Jacobian (N, n_ind, 3)."""
+    slope = None if function is None else function.deriv(q[:, coordinate])
+    for k in columns.get(coordinate, ()):
+        factor = slope
+        if D is not None and not np.all(D[:, coordinate, k] == 1.0):
+            factor = D[:, coordinate, k] if factor is None else factor * D[:, coordinate, k]
+        if factor is None:
+            if w is not None:
+                W_b[:, k] += w
+            V_b[:, k] += linear
+        else:
+            if w is not None:
+                W_b[:, k] += factor[:, None] * w
+            V_b[:, k] += factor[:, None] * linear
 
 
 def body_transforms(model, q) -> np.ndarray:
@@ -165,8 +259,7 @@ def _marker_arrays(model):
 
 def markers_from_state(state: KinematicState, bodies, local) -> np.ndarray:
     """Ground positions (N, M, 3) of points `local` (M, 3) fixed on `bodies` (M,)."""
-    X = state.poses[:, bodies]
-    return np.einsum("nmij,mj->nmi", X[..., :3, :3], local) + X[..., :3, 3]
+    return np.einsum("nmij,mj->nmi", state.R[:, bodies], local) + state.p[:, bodies]
 
 
 def marker_positions(model, q) -> np.ndarray:
@@ -178,7 +271,7 @@ def marker_positions(model, q) -> np.ndarray:
 def point_jacobian(state: KinematicState, bodies, positions) -> np.ndarray:
     """d position / d q_independent (N, M, 3, n_ind) of ground points `positions` (N, M, 3) on `bodies`."""
     W = state.W[:, bodies]  # (N, M, n_ind, 3)
-    J = np.cross(W, positions[:, :, None, :]) + state.V[:, bodies]
+    J = cross(W, positions[:, :, None, :]) + state.V[:, bodies]
     return np.swapaxes(J, -1, -2)
 
 

@@ -191,6 +191,13 @@ class SimmSpline(_SimmCubic):
     """
     tag: ClassVar[str] = "SimmSpline"
 
+    def _locate(self, x):
+        # The spline is C1 at the knots, so which side's interval a knot falls in does not
+        # change its value or slope: a plain binary search (faster) replaces the replay.
+        x = np.asarray(x, dtype=float)
+        k = np.clip(np.searchsorted(self.x, x, side="right") - 1, 0, self.x.size - 2)
+        return x, k, x - self.x[k], x < self.x[0], x > self.x[-1]
+
     def _coefficients(self, x, y):
         n = x.size
         h = np.maximum(_TINY, np.diff(x))

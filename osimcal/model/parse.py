@@ -20,7 +20,7 @@ from .functions import find_function
 from .types import Model
 from .xmlutil import bool_of, child, describe, elements, float_of, floats_of, text_of
 
-__all__ = ["load_model", "read_document", "attach_marker_set", "component_path", "resolve_path"]
+__all__ = ["load_model", "model_from_tree", "read_document", "attach_marker_set", "strip_private_attributes", "component_path", "resolve_path"]
 
 _SET_DEFAULT_NAMES = {
     "BodySet": "bodyset",
@@ -333,10 +333,20 @@ def load_model(path, markers=None) -> Model:
     """
     path = Path(path)
     tree = read_document(path)
+    if markers is not None:
+        attach_marker_set(tree, markers, 20000 if _is_legacy(tree, path) else _version(tree.getroot(), path))
+    return model_from_tree(tree, path)
+
+
+def _is_legacy(tree, path) -> bool:
     version = _version(tree.getroot(), path)
     model_el = _model_element(tree.getroot(), path)
-    legacy = version < 30500 or child(model_el, "JointSet") is None and child(model_el, "Ground") is None
-    if markers is not None:
-        attach_marker_set(tree, markers, 20000 if legacy else version)
-    raw = parse3x.read(tree, path, version) if legacy else _read_4x(tree, path, version)
+    return version < 30500 or (child(model_el, "JointSet") is None and child(model_el, "Ground") is None)
+
+
+def model_from_tree(tree, path) -> Model:
+    """The `Model` of an already parsed (possibly edited) document; `path` names it in errors
+    and is where relative mesh paths are resolved from."""
+    version = _version(tree.getroot(), path)
+    raw = parse3x.read(tree, path, version) if _is_legacy(tree, path) else _read_4x(tree, path, version)
     return assemble(raw)

@@ -12,6 +12,7 @@ and M the child offset frame (fixed on the child body); the joint moves M relati
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -240,6 +241,13 @@ class Model:
         return np.array([c.motion_type == ROTATIONAL for c in self.coordinates], dtype=bool)
 
     # --- kinematics (thin wrappers over osimcal.kinematics) ---------------------------------
+    @cached_property
+    def kinematic_plan(self):
+        """Precomputed per-joint evaluation plans (see osimcal.kinematics.forward.build_plan)."""
+        from ..kinematics.forward import build_plan
+
+        return build_plan(self)
+
     def body_transforms(self, q) -> np.ndarray:
         """Body poses in ground, (N, B, 4, 4), for coordinates q (N, n_coordinates)."""
         from ..kinematics.forward import body_transforms

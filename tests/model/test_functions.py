@@ -40,8 +40,25 @@ def samples(x, n=1000):
     return np.concatenate([RNG.uniform(x[0] - 0.5 * span, x[-1] + 0.5 * span, n), x, near])
 
 
+def derivative_components(osim, f):
+    """std::vector<int>{0} in a form this function accepts: several SWIG modules (opensim's
+    submodules, ezc3d) register that type, and which wrapper a method takes depends on import
+    order; a plain list is converted by SWIG whatever the order."""
+    candidates = [list] + [getattr(m, "StdVectorInt", None) for m in (osim.simbody, osim.common, osim.simulation, osim)]
+    for cls in candidates:
+        if cls is None:
+            continue
+        try:
+            components = cls([0])
+            f.calcDerivative(components, osim.Vector(1, 0.0))
+            return components
+        except TypeError:
+            continue
+    raise RuntimeError("no StdVectorInt type accepted by calcDerivative")
+
+
 def opensim_eval(osim, f, xs):
-    d0 = osim.StdVectorInt([0])
+    d0 = derivative_components(osim, f)
     values = np.array([f.calcValue(osim.Vector(1, float(t))) for t in xs])
     derivs = np.array([f.calcDerivative(d0, osim.Vector(1, float(t))) for t in xs])
     return values, derivs

@@ -1,0 +1,118 @@
+"""Zero-lag low-pass filtering and gap filling of marker (or any) signals, NaN-aware.
+
+Arrays have time on axis 0: (N,), (N, K) or (N, M, 3); every other index is a separate signal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.signal import butter, sosfiltfilt
+
+from ..errors import ConfigError
+
+__all__ = ["lowpass", "fill_gaps", "butterworth_sos", "valid_runs"]
+
+
+def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """Second-order sections of the designed Butterworth low-pass (`order` = designed order)."""
+    if not rate > 0:
+        raise ConfigError(f"sampling rate must be > 0 Hz, got {rate}")
+    nyquist = rate / 2.0
+    if not 0 < cutoff_hz < nyquist:
+        raise ConfigError(f"filter cut-off {cutoff_hz} Hz must be between 0 and the Nyquist frequency "
+                          f"{nyquist:g} Hz (sampling rate {rate:g} Hz)")
+    if int(order) != order or order < 1:
+        raise ConfigError(f"filter order must be a positive integer, got {order}")
+    return butter(int(order), cutoff_hz / nyquist, btype="low", output="sos")
+
+
+def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
+    """[(start, stop)] of the contiguous True runs of a 1-D boolean array (stop exclusive)."""
+    edges = np.diff(np.concatenate([[0], valid.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+
+
+def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen: int | None = None) -> np.ndarray:
+    """Zero-lag Butterworth low-pass along axis 0, each signal separately, gaps kept.
+
+    Parameters
+    ----------
+    positions : (N, ...) array, any unit; NaN marks missing samples.
+    rate : sampling rate, Hz.
+    cutoff_hz : cut-off of the **designed** filter, Hz.
+    order : **designed** order (default 4, as in the paper and CusToM). The filter runs forward
+        and backward (`scipy.signal.sosfiltfilt`), so the magnitude response is |H|^2: an
+        effective 8th-order roll-off, no phase lag, and -6 dB (not -3 dB) at `cutoff_hz`. The
+        cut-off is **not** corrected for the double pass.
+    padlen : samples of odd extension added at each end of a run. Default: 3 periods of the
+        cut-off, ``ceil(3 * rate / cutoff_hz)``, which keeps edge errors small (on a 2 Hz sine
+        at 200 Hz, 6 Hz cut-off: 0.2 % of the amplitude, against 18 % with 12 samples).
+        ``padlen=3 * order`` reproduces MATLAB's ``filtfilt`` default, hence CusToM's filtering.
+
+    Returns
+    -------
+    Filtered float64 array of the same shape; NaN exactly where the input is NaN.
+
+    Notes
+    -----
+    Each contiguous run of valid samples is filtered on its own, so a gap neither spreads nor
+    pulls its neighbours. A run not longer than `padlen` is filtered with the padding cut to its
+    length - 1 (edges then less accurate); runs of 1 or 2 samples are returned unchanged.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    sos = butterworth_sos(rate, cutoff_hz, order)
+    padlen = int(np.ceil(3 * rate / cutoff_hz)) if padlen is None else int(padlen)
+    flat = x.reshape(x.shape[0], -1)
+    out = np.array(flat, dtype=np.float64, copy=True)
+    nan = np.isnan(flat)
+    complete = ~nan.any(axis=0)
+    if complete.any() and flat.shape[0] > 2:
+        out[:, complete] = sosfiltfilt(sos, flat[:, complete], axis=0, padtype="odd",
+                                       padlen=min(padlen, flat.shape[0] - 1))
+    for k in np.flatnonzero(~complete):
+        for start, stop in valid_runs(~nan[:, k]):
+            n = stop - start
+            if n > 2:
+                out[start:stop, k] = sosfiltfilt(sos, flat[start:stop, k], padtype="odd", padlen=min(padlen, n - 1))
+    return out.reshape(x.shape)
+
+
+def fill_gaps(positions, times, max_gap_frames: int) -> np.ndarray:
+    """Fill interior gaps of at most `max_gap_frames` samples by cubic-spline interpolation.
+
+    Parameters
+    ----------
+    positions : (N, ...) array with NaN gaps; each index beyond axis 0 is a separate signal.
+    times : (N,) seconds (the spline's abscissa, so uneven sampling is handled).
+    max_gap_frames : longest gap (in samples) to fill; 0 fills nothing.
+
+    Returns
+    -------
+    float64 array of the same shape. The spline (`scipy.interpolate.CubicSpline`, not-a-knot)
+    runs through all valid samples of the signal; gaps at the start or end of the trial and gaps
+    longer than `max_gap_frames` stay NaN. A signal with fewer than 4 valid samples is left as is.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    if t.shape != (x.shape[0],):
+        raise ValueError(f"times must have shape ({x.shape[0]},), got {t.shape}")
+    if max_gap_frames < 0:
+        raise ConfigError(f"max gap must be >= 0 frames, got {max_gap_frames}")
+    flat = x.reshape(x.shape[0], -1)
+    out = np.array(flat, dtype=np.float64, copy=True)
+    if max_gap_frames == 0:
+        return out.reshape(x.shape)
+    nan = np.isnan(flat)
+    for k in np.flatnonzero(nan.any(axis=0)):
+        valid = ~nan[:, k]
+        if valid.sum() < 4:
+            continue
+        fill = np.zeros(len(valid), dtype=bool)
+        for start, stop in valid_runs(~valid):
+            if start > 0 and stop < len(valid) and stop - start <= max_gap_frames:
+                fill[start:stop] = True
+        if fill.any():
+            spline = CubicSpline(t[valid], flat[valid, k])
+            out[fill, k] = spline(t[fill])
+    return out.reshape(x.shape)

@@ -1,0 +1,228 @@
+"""Marker trajectories in memory: one read-only object per trial, always in metres.
+
+Conventions
+-----------
+- ``positions`` has shape (N, M, 3): frame, marker, x/y/z, float64 **metres**.
+- A missing sample is NaN in all three coordinates of that marker and frame.
+- ``times`` has shape (N,) in seconds, strictly increasing; ``rate`` is in Hz.
+- Rotations are 3x3 matrices ``R_model_lab``: ``p_model = R_model_lab @ p_lab``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, MocapFormatError, OsimcalWarning
+
+__all__ = ["MarkerTrajectories", "lab_rotation", "check_vertical", "strip_subject_prefix", "strip_prefixes"]
+
+#: Z-up lab (X forward, Y left) to OpenSim's Y-up frame: (x, y, z) -> (x, z, -y).
+R_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+_AXES = "XYZ"
+
+
+def _readonly(array, dtype=np.float64) -> np.ndarray:
+    """A read-only float64 view (no copy when the input already is float64)."""
+    view = np.asarray(array, dtype=dtype).view()
+    view.setflags(write=False)
+    return view
+
+
+def _freeze(obj, **attributes) -> None:
+    """Set validated attributes on a frozen dataclass instance (from its __post_init__)."""
+    for name, value in attributes.items():
+        object.__setattr__(obj, name, value)
+
+
+def strip_subject_prefix(name: str) -> tuple[str, str]:
+    """Split a Vicon label ``'Subject:LASI'`` into (``'LASI'``, ``'Subject'``); no prefix -> ''."""
+    prefix, sep, bare = name.rpartition(":")
+    return (bare, prefix) if sep and bare else (name, "")
+
+
+def strip_prefixes(names, path) -> tuple[list[str], list[str]]:
+    """(names without ``Subject:`` prefixes, sorted distinct prefixes); MocapFormatError naming
+    `path` when stripping would make two names equal."""
+    split = [strip_subject_prefix(n) for n in names]
+    bare = [b for b, _ in split]
+    if len(set(bare)) != len(bare):
+        dups = sorted({b for b in bare if bare.count(b) > 1})
+        raise MocapFormatError(path, f"stripping subject prefixes makes labels equal ({', '.join(dups[:8])}); "
+                                     "read with strip_prefix=False")
+    return bare, sorted({p for _, p in split if p})
+
+
+@dataclass(frozen=True)
+class MarkerTrajectories:
+    """Positions of M markers over N frames.
+
+    Attributes
+    ----------
+    times : (N,) float64, seconds.
+    names : tuple of M marker names, unique.
+    positions : (N, M, 3) float64, metres, NaN where the marker is missing.
+    rate : sampling rate in Hz.
+    source : the file the data came from ('' when built in memory).
+    metadata : what the reader knew: original ``units``, ``first_frame``, c3d ``prefixes``,
+        ``lab_rotation`` applied (3x3 nested list), ...
+    """
+
+    times: np.ndarray
+    names: tuple
+    positions: np.ndarray
+    rate: float
+    source: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        times = _readonly(self.times)
+        positions = _readonly(self.positions)
+        names = tuple(str(n) for n in self.names)
+        if times.ndim != 1:
+            raise ValueError(f"times must have shape (N,), got {times.shape}")
+        if positions.shape != (times.shape[0], len(names), 3):
+            raise ValueError(
+                f"positions must have shape (N, M, 3) = ({times.shape[0]}, {len(names)}, 3), got {positions.shape}"
+            )
+        if len(set(names)) != len(names):
+            dups = sorted({n for n in names if names.count(n) > 1})
+            raise ValueError(f"duplicate marker names: {', '.join(dups)}")
+        rate = float(self.rate)
+        if not rate > 0:
+            raise ValueError(f"rate must be > 0 Hz, got {self.rate}")
+        _freeze(self, times=times, positions=positions, names=names, rate=rate, source=str(self.source),
+                metadata=dict(self.metadata))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.times.shape[0])
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Column of marker `name`; KeyError naming the trial when absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"{self.source or 'trajectories'}: no marker '{name}' "
+                           f"(has {', '.join(self.names[:12])}{', ...' if self.n_markers > 12 else ''})") from None
+
+    def select(self, names) -> MarkerTrajectories:
+        """New trajectories holding only `names`, in the order given."""
+        names = list(names)
+        cols = [self.index(n) for n in names]
+        return dataclasses.replace(self, names=tuple(names), positions=self.positions[:, cols, :])
+
+    def between(self, start: float | None, end: float | None) -> MarkerTrajectories:
+        """Frames with start <= t <= end (inclusive, 1 microsecond tolerance); None = open end."""
+        lo = -np.inf if start is None else float(start) - 1e-6
+        hi = np.inf if end is None else float(end) + 1e-6
+        keep = (self.times >= lo) & (self.times <= hi)
+        if not keep.any():
+            span = f"{self.times[0]:.6g}-{self.times[-1]:.6g} s" if self.n_frames else "no frames"
+            raise ConfigError(f"{self.source or 'trajectories'}: no frame in the time range "
+                              f"{start}-{end} s (the trial spans {span})")
+        first = int(np.argmax(keep))
+        meta = dict(self.metadata, first_frame=int(self.metadata.get("first_frame", 1)) + first)
+        return dataclasses.replace(self, times=self.times[keep], positions=self.positions[keep], metadata=meta)
+
+    def rotated(self, R) -> MarkerTrajectories:
+        """Apply the rotation R (3x3, lab -> model) to every position; recorded in metadata."""
+        R = np.asarray(R, dtype=np.float64)
+        if R.shape != (3, 3):
+            raise ValueError(f"rotation must have shape (3, 3), got {R.shape}")
+        previous = np.asarray(self.metadata.get("lab_rotation", np.eye(3)), dtype=np.float64)
+        meta = dict(self.metadata, lab_rotation=(R @ previous).tolist())
+        return dataclasses.replace(self, positions=self.positions @ R.T, metadata=meta)
+
+
+def lab_rotation(spec) -> np.ndarray:
+    """3x3 rotation matrix from a lab axes specification.
+
+    Parameters
+    ----------
+    spec : None, 'none' / 'yup' / 'y' (identity), 'zup' / 'z' (Z-up lab with X forward:
+        (x, y, z) -> (x, z, -y)), nine comma-separated numbers (row-major), or a 3x3 array.
+        A matrix must be a proper rotation (orthonormal, determinant +1, to 1e-6).
+
+    Returns
+    -------
+    (3, 3) float64 array R with p_model = R @ p_lab.
+    """
+    if spec is None:
+        return np.eye(3)
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key in ("none", "yup", "y", "y-up", "identity"):
+            return np.eye(3)
+        if key in ("zup", "z", "z-up"):
+            return R_ZUP.copy()
+        try:
+            numbers = [float(v) for v in key.replace(";", ",").split(",")]
+        except ValueError:
+            raise ConfigError(f"--rotate {spec!r}: expected 'zup', 'none' or nine comma-separated "
+                              "numbers of a row-major rotation matrix") from None
+        if len(numbers) != 9:
+            raise ConfigError(f"--rotate {spec!r}: a matrix needs 9 numbers, got {len(numbers)}")
+        R = np.array(numbers).reshape(3, 3)
+    else:
+        R = np.asarray(spec, dtype=np.float64)
+        if R.shape != (3, 3):
+            raise ConfigError(f"rotation must be 3x3, got shape {R.shape}")
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or not np.isclose(np.linalg.det(R), 1.0, atol=1e-6):
+        raise ConfigError(f"--rotate {spec!r} is not a proper rotation (R R^T = I and det R = +1 required; "
+                          f"det = {np.linalg.det(R):.6g})")
+    return R
+
+
+def check_vertical(traj: MarkerTrajectories, model_height_m: float, up_axis: int = 1) -> list[str]:
+    """Warn when the trial's vertical axis does not look like `up_axis` (1 = OpenSim's Y).
+
+    Rule (needs at least 4 markers; judged on up to 200 evenly spaced frames). The *spread* of an
+    axis is, per frame, the range between the 10th and 90th percentile of the markers' coordinates
+    (robust to a few stray or unlabelled points), median over frames. A standing or walking body
+    spreads about 0.8 x its height along the vertical and less than 0.4 x across:
+
+    - another axis spreads more than 1.5 x the up axis and more than 0.4 x the model height:
+      "that axis looks vertical" (typically a Z-up lab trial that was not rotated);
+    - the up axis spreads more than 2 x the model height: implausible (wrong units?);
+    - 90 % of the marker samples lie below 0 along the up axis: the data look upside down (a sign
+      flip in the rotation; a lab origin at mid-height, as in some trials, does not trigger this).
+
+    Returns the messages issued (each also raised as an OsimcalWarning); [] when nothing is wrong.
+    """
+    if traj.n_markers < 4 or traj.n_frames == 0:
+        return []
+    pos = traj.positions[:: max(1, traj.n_frames // 200)]
+    pos = pos[(~np.isnan(pos[..., 0])).sum(axis=1) >= 4]
+    if not len(pos):
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lo, hi = np.nanpercentile(pos, [10, 90], axis=1)
+        spread = np.nanmedian(hi - lo, axis=0)
+        top = float(np.nanpercentile(pos[..., up_axis], 90))
+    where = traj.source or "trajectories"
+    up, other = _AXES[up_axis], int(np.argmax(spread))
+    messages = []
+    if other != up_axis and spread[other] > 1.5 * spread[up_axis] and spread[other] > 0.4 * model_height_m:
+        messages.append(
+            f"{where}: the markers spread {spread[other]:.2f} m along {_AXES[other]} but only "
+            f"{spread[up_axis]:.2f} m along {up}: {_AXES[other]} looks vertical, the model expects {up} up "
+            "(for a Z-up lab use rotate='zup' / --rotate zup)")
+    elif spread[up_axis] > 2.0 * model_height_m:
+        messages.append(f"{where}: the markers spread {spread[up_axis]:.2f} m along the vertical {up}, "
+                        f"implausible for a {model_height_m:.2f} m model (wrong units?)")
+    elif top < 0:
+        messages.append(f"{where}: 90% of the marker samples lie below 0 along the vertical {up} "
+                        f"(90th percentile {top:.2f} m): the data look upside down (check the lab rotation's sign)")
+    for message in messages:
+        warnings.warn(message, OsimcalWarning, stacklevel=2)
+    return messages

@@ -1,0 +1,346 @@
+"""TRC marker files (OpenSim's tab-separated layout): read, write, and stream in chunks.
+
+Layout (OpenSim 4.x, `TRCFileAdapter`)::
+
+    PathFileType  4  (X/Y/Z)  <file name>
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame  OrigNumFrames
+    <values of the line above>
+    Frame#  Time  <name>  ''  ''  <name>  ''  ''  ...
+    ''  ''  X1  Y1  Z1  X2  Y2  Z2  ...
+    <blank line>
+    1  0.000000  x  y  z  ...
+
+Reading: units mm, cm or m are converted to metres; empty, 'nan' and 'NaN' fields are missing;
+a row shorter than the header means its trailing markers are missing; a marker with any missing
+coordinate is missing in all three; the data rows are trusted over ``NumFrames`` (a mismatch is a
+warning). Writing follows OpenSim's layout (trailing tab on each line, 1-based Frame#, missing
+markers written ``nan``), which ``opensim.TRCFileAdapter`` reads back unchanged.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_write
+from ..errors import MocapFormatError, OsimcalWarning
+from .trajectories import MarkerTrajectories
+
+__all__ = ["TrcHeader", "read_trc", "read_trc_arrays", "read_trc_header", "iter_trc_chunks", "count_trc_frames",
+           "TrcWriter", "write_trc", "UNIT_SCALE"]
+
+#: metres per file unit.
+UNIT_SCALE = {"mm": 1e-3, "millimeters": 1e-3, "cm": 1e-2, "centimeters": 1e-2, "m": 1.0, "meters": 1.0}
+_DECIMALS = {1e-3: 6, 1e-2: 7, 1.0: 9}  # 1 nm resolution whatever the unit
+_HEADER_LINES = 5
+DEFAULT_CHUNK = 2_000
+_WRITE_BLOCK = 500
+
+
+@dataclass(frozen=True)
+class TrcHeader:
+    """What the five header lines of a .trc say. `data_line` is the 1-based line of the first row
+    after the header (the axis-label line is skipped)."""
+
+    path: str
+    names: tuple
+    rate: float
+    units: str
+    scale: float
+    num_frames: int | None
+    data_line: int
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def width(self) -> int:
+        return 2 + 3 * len(self.names)
+
+
+def _fields(line: str) -> list[str]:
+    return [f.strip() for f in line.rstrip("\r\n").split("\t")]
+
+
+def _header_lines(handle, path) -> list[str]:
+    lines = list(itertools.islice(handle, _HEADER_LINES))
+    if not lines or not lines[0].strip():
+        raise MocapFormatError(path, "empty file (no TRC header)", 1)
+    if not lines[0].lstrip().startswith("PathFileType"):
+        raise MocapFormatError(path, f"not a TRC file: line 1 should start with 'PathFileType', got {lines[0][:40]!r}", 1)
+    if len(lines) < 4:
+        raise MocapFormatError(path, f"file ends inside the TRC header (after line {len(lines)}; 5 lines expected)",
+                               len(lines))
+    return lines
+
+
+def _parse_header(lines, path) -> TrcHeader:
+    keys = _fields(lines[1])
+    values = _fields(lines[2])
+    info = {k: v for k, v in zip(keys, values) if k}
+    for key in ("NumMarkers", "Units"):
+        if not info.get(key):
+            raise MocapFormatError(path, f"the header has no {key} value (line 2 names the keys, line 3 the values)", 3)
+    rate_text = info.get("DataRate") or info.get("CameraRate")
+    try:
+        rate = float(rate_text)
+        n_markers = int(float(info["NumMarkers"]))
+    except (TypeError, ValueError):
+        raise MocapFormatError(path, f"header DataRate={rate_text!r} / NumMarkers={info['NumMarkers']!r} "
+                                     "are not numbers", 3) from None
+    if not rate > 0:
+        raise MocapFormatError(path, f"header DataRate={rate_text} must be > 0 Hz", 3)
+    units = info["Units"]
+    if units.lower() not in UNIT_SCALE:
+        raise MocapFormatError(path, f"unknown Units '{units}' (expected mm, cm or m)", 3)
+    try:
+        num_frames = int(float(info["NumFrames"])) if info.get("NumFrames") else None
+    except ValueError:
+        num_frames = None
+    cols = _fields(lines[3])
+    if len(cols) < 2 or not cols[0].lower().startswith("frame") or cols[1].lower() != "time":
+        raise MocapFormatError(path, f"line 4 should start with 'Frame#' and 'Time', got {cols[:2]}", 4)
+    names = tuple(n for n in cols[2:] if n)
+    if len(names) != n_markers:
+        raise MocapFormatError(path, f"the header says NumMarkers={n_markers} but line 4 names {len(names)} markers", 4)
+    if len(set(names)) != len(names):
+        dups = sorted({n for n in names if names.count(n) > 1})
+        raise MocapFormatError(path, f"duplicate marker names on line 4: {', '.join(dups)}", 4)
+    data_line = 6
+    if len(lines) == 5 and lines[4].strip() and not _is_axis_line(lines[4]):
+        data_line = 5  # no axis-label line: line 5 is already data
+    meta = {"units": units, "num_frames_header": num_frames, "camera_rate": info.get("CameraRate"),
+            "orig_data_rate": info.get("OrigDataRate"), "orig_data_start_frame": info.get("OrigDataStartFrame"),
+            "orig_num_frames": info.get("OrigNumFrames")}
+    return TrcHeader(str(path), names, rate, units, UNIT_SCALE[units.lower()], num_frames, data_line, meta)
+
+
+def _is_axis_line(line: str) -> bool:
+    first = line.split("\t", 1)[0].strip()
+    return first == "" or "X1" in line
+
+
+def read_trc_header(path) -> TrcHeader:
+    """Parse only the header of a .trc file (names, rate, units; MocapFormatError if malformed)."""
+    handle, header, _ = _open_data(path)
+    handle.close()
+    return header
+
+
+def _open_data(path):
+    """(open handle, header, iterator of (line number, raw line) over the non-blank data lines)."""
+    handle = open(path, encoding="utf-8", errors="replace")
+    try:
+        lines = _header_lines(handle, path)
+        header = _parse_header(lines, path)
+    except BaseException:
+        handle.close()
+        raise
+    first = [(5, lines[4])] if header.data_line == 5 else []
+    rest = ((n, raw) for n, raw in enumerate(handle, start=_HEADER_LINES + 1) if raw.strip())
+    return handle, header, itertools.chain(first, rest)
+
+
+def count_trc_frames(path) -> int:
+    """Number of data rows (non-blank lines after the header): what the reader will return."""
+    handle, _, lines = _open_data(path)
+    with handle:
+        return sum(1 for _ in lines)
+
+
+def _normalise(raw: str, lineno: int, header: TrcHeader) -> str:
+    """One data line as exactly `width` tab-separated numbers ('nan' for missing)."""
+    text = raw.rstrip()
+    n = text.count("\t") + 1
+    if n > header.width:
+        raise MocapFormatError(header.path, f"data row has {n} columns but the header names {len(header.names)} "
+                                            f"markers ({header.width} columns: Frame#, Time, x/y/z each)", lineno)
+    if n < header.width:
+        if not raw.endswith("\n"):
+            raise MocapFormatError(header.path, f"file ends inside a data row ({n} of {header.width} columns): "
+                                                "truncated file?", lineno)
+        text += "\tnan" * (header.width - n)
+    if "\t\t" in text:
+        text = text.replace("\t\t", "\tnan\t").replace("\t\t", "\tnan\t")
+    if text.startswith("\t"):
+        text = "nan" + text
+    return text
+
+
+def _slow_parse(rows, header: TrcHeader) -> np.ndarray:
+    """Field-by-field parse of normalised rows: finds the field that is not a number."""
+    out = np.empty((len(rows), header.width))
+    for i, (lineno, text) in enumerate(rows):
+        for j, value in enumerate(text.split("\t")):
+            value = value.strip()
+            try:
+                out[i, j] = float(value) if value else np.nan
+            except ValueError:
+                col = "Frame#" if j == 0 else "Time" if j == 1 else \
+                    f"{header.names[(j - 2) // 3]} {'XYZ'[(j - 2) % 3]}"
+                raise MocapFormatError(header.path, f"column {j + 1} ({col}) is not a number: {value[:30]!r}",
+                                       lineno) from None
+    return out
+
+
+def _parse_rows(rows, header: TrcHeader) -> np.ndarray:
+    """(n, width) float64 array from [(line number, raw line)] (fast C parser, slow fallback)."""
+    texts = [_normalise(raw, lineno, header) for lineno, raw in rows]
+    try:
+        return np.loadtxt(texts, delimiter="\t", dtype=np.float64, ndmin=2, comments=None)
+    except ValueError:
+        return _slow_parse(list(zip((n for n, _ in rows), texts)), header)
+
+
+def _chunk_trajectories(values, rows, header: TrcHeader, last_time: float) -> MarkerTrajectories:
+    times = values[:, 1]
+    bad = np.flatnonzero(~np.isfinite(times))
+    if bad.size:
+        raise MocapFormatError(header.path, "the Time column is missing or not finite", rows[bad[0]][0])
+    steps = np.diff(np.concatenate([[last_time], times]))
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        raise MocapFormatError(header.path, f"time does not increase ({times[bad[0]]:.6g} s after "
+                                            f"{(times[bad[0] - 1] if bad[0] else last_time):.6g} s)", rows[bad[0]][0])
+    pos = values[:, 2:].reshape(len(values), len(header.names), 3) * header.scale
+    pos[np.isnan(pos).any(axis=2)] = np.nan
+    meta = dict(header.metadata, first_frame=_first_frame(header, values[0, 0]))
+    return MarkerTrajectories(times, header.names, pos, header.rate, header.path, meta)
+
+
+def _first_frame(header: TrcHeader, frame_number: float) -> int:
+    """Frame number of a row in the original recording: OrigDataStartFrame (when >= 1) + Frame# - 1."""
+    try:
+        start = int(float(header.metadata.get("orig_data_start_frame") or 1))
+    except ValueError:
+        start = 1
+    row = int(frame_number) if np.isfinite(frame_number) else 1
+    return max(start, 1) + row - 1
+
+
+def iter_trc_chunks(path, chunk_frames: int = DEFAULT_CHUNK):
+    """Yield the trial as MarkerTrajectories of at most `chunk_frames` frames each (metres).
+
+    Memory stays bounded by the chunk size. Raises MocapFormatError naming the file and line for
+    malformed rows, and for a trial without data rows.
+    """
+    handle, header, lines = _open_data(path)
+    with handle:
+        last_time, total = -np.inf, 0
+        while True:
+            rows = list(itertools.islice(lines, chunk_frames))
+            if not rows:
+                break
+            values = _parse_rows(rows, header)
+            chunk = _chunk_trajectories(values, rows, header, last_time)
+            last_time = float(chunk.times[-1])
+            total += chunk.n_frames
+            yield chunk
+    if total == 0:
+        raise MocapFormatError(path, "no data rows after the header (empty trial)", header.data_line)
+    if header.num_frames is not None and header.num_frames != total:
+        warnings.warn(f"{path}: the header says NumFrames={header.num_frames} but the file has {total} data rows; "
+                      "using the data rows", OsimcalWarning, stacklevel=2)
+
+
+def read_trc(path) -> MarkerTrajectories:
+    """Read a .trc file. Returns MarkerTrajectories: times (N,) s, positions (N, M, 3) m, NaN = missing.
+
+    `metadata` holds the original ``units``, ``first_frame`` (frame number of the first row in
+    the original recording: OrigDataStartFrame when >= 1, plus its Frame# - 1),
+    ``num_frames_header`` and the other header values.
+    """
+    times, positions, first = read_trc_arrays(path)
+    return MarkerTrajectories(times, first.names, positions, first.rate, first.source, first.metadata)
+
+
+def read_trc_arrays(path, chunk_frames: int = DEFAULT_CHUNK):
+    """(times (N,), writable positions (N, M, 3) metres, first chunk) filled in place chunk by chunk:
+    the peak memory is the result plus one chunk. The first chunk carries names, rate, metadata."""
+    n_frames = count_trc_frames(path)  # one cheap pass, so the result is filled in place
+    header = read_trc_header(path)
+    times, positions = np.empty(n_frames), np.empty((n_frames, len(header.names), 3))
+    start, first = 0, None
+    for chunk in iter_trc_chunks(path, chunk_frames):
+        first = first or chunk
+        stop = start + chunk.n_frames
+        times[start:stop], positions[start:stop] = chunk.times, chunk.positions
+        start = stop
+    return times, positions, first
+
+
+def _format_number(value: float) -> str:
+    return f"{value:.10g}"
+
+
+class TrcWriter:
+    """Write a .trc in OpenSim's layout, chunk by chunk, to an open text handle.
+
+    Parameters
+    ----------
+    handle : text file opened for writing (e.g. from ``osimcal.atomic.atomic_write``).
+    names : M marker names.
+    rate : Hz.
+    n_frames : number of frames that will be written (the header needs it; `close` checks it).
+    units : 'mm' (default), 'cm' or 'm' for the file; positions passed to `write` are metres.
+    first_frame : written as OrigDataStartFrame.
+    """
+
+    def __init__(self, handle, names, rate, n_frames, *, units="mm", first_frame=1, file_name=""):
+        if units not in ("mm", "cm", "m"):
+            raise ValueError(f"units must be 'mm', 'cm' or 'm', got {units!r}")
+        for name in names:
+            if not name or any(c in name for c in "\t\r\n"):
+                raise ValueError(f"marker name {name!r} cannot be written to a .trc (empty or holds tab/newline)")
+        self.handle, self.names, self.n_frames = handle, tuple(names), int(n_frames)
+        self.scale = 1.0 / UNIT_SCALE[units]
+        self.written = 0
+        m = len(self.names)
+        decimals = _DECIMALS[UNIT_SCALE[units]]
+        self._row = "%d\t%.8f\t" + "\t".join([f"%.{decimals}f"] * (3 * m)) + "\t\n"
+        r = _format_number(rate)
+        handle.write(f"PathFileType\t4\t(X/Y/Z)\t{file_name}\t\n")
+        handle.write("DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\t\n")
+        handle.write(f"{r}\t{r}\t{self.n_frames}\t{m}\t{units}\t{r}\t{int(first_frame)}\t{self.n_frames}\t\n")
+        handle.write("Frame#\tTime\t" + "".join(f"{n}\t\t\t" for n in self.names) + "\n")
+        handle.write("\t\t" + "".join(f"X{i}\tY{i}\tZ{i}\t" for i in range(1, m + 1)) + "\n\n")
+
+    def write(self, times, positions) -> None:
+        """Append frames: times (n,) s, positions (n, M, 3) metres (NaN written as 'nan')."""
+        times = np.asarray(times, dtype=np.float64)
+        positions = np.asarray(positions, dtype=np.float64)
+        n = times.shape[0]
+        if positions.shape != (n, len(self.names), 3):
+            raise ValueError(f"positions must have shape ({n}, {len(self.names)}, 3), got {positions.shape}")
+        if self.written + n > self.n_frames:
+            raise ValueError(f"writing {self.written + n} frames into a .trc declared with {self.n_frames}")
+        row = self._row
+        for a in range(0, n, _WRITE_BLOCK):  # format a few rows at a time: bounded text in memory
+            b = min(n, a + _WRITE_BLOCK)
+            block = np.empty((b - a, 2 + 3 * len(self.names)))
+            block[:, 0] = np.arange(self.written + a + 1, self.written + b + 1)
+            block[:, 1] = times[a:b]
+            block[:, 2:] = positions[a:b].reshape(b - a, -1) * self.scale
+            self.handle.write("".join([row % tuple(r) for r in block.tolist()]))
+        self.written += n
+
+    def close(self) -> None:
+        """Check that the declared number of frames was written."""
+        if self.written != self.n_frames:
+            raise ValueError(f"the .trc header declares {self.n_frames} frames but {self.written} were written")
+
+
+def write_trc(path, traj: MarkerTrajectories, units: str = "mm", *, chunk_frames: int = DEFAULT_CHUNK) -> None:
+    """Write `traj` (metres) to `path` as a .trc in `units`, atomically; refuses to overwrite its source."""
+    if traj.n_frames == 0:
+        raise ValueError(f"{path}: nothing to write (no frames)")
+    inputs = [traj.source] if traj.source else []
+    with atomic_write(path, inputs=inputs) as handle:
+        writer = TrcWriter(handle, traj.names, traj.rate, traj.n_frames, units=units,
+                           first_frame=traj.metadata.get("first_frame", 1), file_name=Path(path).name)
+        for start in range(0, traj.n_frames, chunk_frames):
+            stop = start + chunk_frames
+            writer.write(traj.times[start:stop], traj.positions[start:stop])
+        writer.close()

@@ -1,0 +1,164 @@
+import numpy as np
+import pytest
+
+from osimcal.errors import ConfigError, MocapFormatError, OsimcalWarning
+from osimcal.mocap.trajectories import MarkerTrajectories
+from osimcal.mocap.trc import (TrcWriter, count_trc_frames, iter_trc_chunks, read_trc, read_trc_header,
+                               write_trc)
+
+from .helpers import trc_rows, trc_text
+
+
+def _write(tmp_path, text, name="t.trc"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_reads_gait2392_walk_in_metres(shared):
+    t = read_trc(shared("gait2392", "subject01_walk1.trc"))
+    assert (t.n_frames, t.n_markers, t.rate) == (151, 41, 60.0)
+    assert t.names[:3] == ("R.ASIS", "L.ASIS", "V.Sacral")
+    np.testing.assert_allclose(t.positions[0, 0], [0.61724762, 1.05527502, 0.17078198], rtol=0, atol=1e-12)
+    assert t.times[0] == 0 and t.times[-1] == pytest.approx(2.5)
+    assert t.metadata["units"] == "mm" and t.metadata["first_frame"] == 1
+    assert not np.isnan(t.positions).any()
+
+
+def test_reads_trailing_tabs_and_negative_times(shared):
+    t = read_trc(shared("leg39", "leg39_swing_short.trc"))
+    assert (t.n_frames, t.n_markers) == (14, 41)
+    assert t.times[0] == pytest.approx(-0.033333333)
+    assert np.isfinite(t.positions).all()
+
+
+def test_missing_fields_short_rows_and_partial_markers(tmp_path):
+    rows = [
+        "1\t0.00\t1\t2\t3\t4\t5\t6\t7\t8\t9",
+        "2\t0.01\t\t\t\t4\tnan\t6\t7\t8\t9",  # A empty; B has a 'nan' -> B missing entirely
+        "3\t0.02\t1\t2\t3\tNaN\tNaN\tNaN\t7\t8\t9\t",
+        "4\t0.03\t1\t2\t3",  # trailing markers missing
+        "5\t0.04\t1\t2\t3\t4\t5\t6\t\t\t\t\t",
+    ]
+    t = read_trc(_write(tmp_path, trc_text(["A", "B", "C"], rows)))
+    missing = np.isnan(t.positions)
+    assert missing.any(axis=2).tolist() == [[0, 0, 0], [1, 1, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1]]
+    assert (missing.any(axis=2) == missing.all(axis=2)).all()
+    np.testing.assert_allclose(t.positions[0, 2], [0.007, 0.008, 0.009])
+
+
+@pytest.mark.parametrize("units, scale", [("mm", 1e-3), ("cm", 1e-2), ("m", 1.0)])
+def test_units_are_converted_to_metres(tmp_path, units, scale):
+    t = read_trc(_write(tmp_path, trc_text(["A"], ["1\t0\t1.5\t-2\t3"], units=units)))
+    np.testing.assert_allclose(t.positions[0, 0], np.array([1.5, -2, 3]) * scale)
+    assert t.metadata["units"] == units
+
+
+def test_numframes_disagreement_trusts_the_rows(tmp_path):
+    path = _write(tmp_path, trc_text(["A"], ["1\t0\t1\t2\t3", "2\t0.01\t1\t2\t3"], num_frames=7))
+    with pytest.warns(OsimcalWarning, match="NumFrames=7 but the file has 2 data rows"):
+        t = read_trc(path)
+    assert t.n_frames == 2
+
+
+@pytest.mark.parametrize("text, line, what", [
+    (trc_text(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6"], num_markers=3), 4, "NumMarkers=3 but line 4 names 2"),
+    (trc_text(["A"], ["1\t0\t1\t2\t3", "2\t0.01\t1\t2\t3\t4\t5\t6"]), 8, "has 8 columns but the header names 1"),
+    (trc_text(["A"], ["1\t0\t1\t2\t3"], units="furlong"), 3, "unknown Units 'furlong'"),
+    (trc_text(["A"], []), 6, "empty trial"),
+    (trc_text(["A"], ["1\t0\t1\t2\t3", "2\t0.01\t1\tabc\t3"]), 8, r"column 4 \(A Y\) is not a number: 'abc'"),
+    (trc_text(["A"], ["1\t0\t1\t2\t3", "2\t0\t1\t2\t3"]), 8, "time does not increase"),
+    (trc_text(["A", "A"], ["1\t0\t1\t2\t3\t1\t2\t3"]), 4, "duplicate marker names on line 4: A"),
+    ("\x00\x01binary garbage\n", 1, "not a TRC file"),
+    ("", 1, "empty file"),
+    ("PathFileType\t4\t(X/Y/Z)\tx.trc\nDataRate\n", 2, "file ends inside the TRC header"),
+])
+def test_bad_files_name_file_line_and_problem(tmp_path, text, line, what):
+    path = _write(tmp_path, text)
+    with pytest.raises(MocapFormatError, match=what) as info:
+        read_trc(path)
+    assert info.value.line == line
+    assert str(info.value).startswith(f"{path}:{line}: ")
+
+
+def test_truncated_file_is_an_error(tmp_path, shared):
+    text = shared("gait2392", "subject01_walk1.trc").read_text()
+    cut = text[: text.index("\n", len(text) // 2) + 40]  # ends inside a data row
+    path = _write(tmp_path, cut)
+    with pytest.raises(MocapFormatError, match="truncated") as info:
+        read_trc(path)
+    assert info.value.line == cut.count("\n") + 1
+
+
+def test_chunks_concatenate_to_the_whole_trial(shared):
+    path = shared("gait2392", "subject01_walk1.trc")
+    whole = read_trc(path)
+    chunks = list(iter_trc_chunks(path, chunk_frames=50))
+    assert [c.n_frames for c in chunks] == [50, 50, 50, 1]
+    assert [c.metadata["first_frame"] for c in chunks] == [1, 51, 101, 151]
+    np.testing.assert_array_equal(np.concatenate([c.positions for c in chunks]), whole.positions)
+    np.testing.assert_array_equal(np.concatenate([c.times for c in chunks]), whole.times)
+    assert count_trc_frames(path) == 151
+    assert read_trc_header(path).names == whole.names
+
+
+def _synthetic(n=40, m=4, seed=0):
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(size=(n, m, 3)) * 0.5
+    pos[3:7, 1] = np.nan
+    pos[-1, 3] = np.nan
+    return MarkerTrajectories(np.arange(n) / 120.0, [f"M{i}" for i in range(m)], pos, 120.0)
+
+
+@pytest.mark.parametrize("units", ["mm", "m"])
+def test_write_read_round_trip(tmp_path, units):
+    t = _synthetic()
+    path = tmp_path / "out.trc"
+    write_trc(path, t, units=units)
+    back = read_trc(path)
+    assert back.names == t.names and back.rate == t.rate and back.metadata["units"] == units
+    np.testing.assert_array_equal(np.isnan(back.positions), np.isnan(t.positions))
+    np.testing.assert_allclose(back.positions, t.positions, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(back.times, t.times, atol=1e-8, rtol=0)
+    assert "\tnan\tnan\tnan\t" in path.read_text()
+
+
+def test_opensim_reads_our_trc_unchanged(tmp_path, osim, shared):
+    for t in (_synthetic(), read_trc(shared("gait2392", "subject01_walk1.trc"))):
+        path = tmp_path / "out.trc"
+        write_trc(path, t)
+        table = osim.TimeSeriesTableVec3(str(path))
+        assert list(table.getColumnLabels()) == list(t.names)
+        assert float(table.getTableMetaDataAsString("DataRate")) == t.rate
+        assert table.getTableMetaDataAsString("Units") == "mm"
+        assert table.getNumRows() == t.n_frames
+        values = np.array([[list(table.getRowAtIndex(i)[j].to_numpy()) for j in range(t.n_markers)]
+                           for i in range(t.n_frames)])
+        np.testing.assert_array_equal(np.isnan(values), np.isnan(t.positions))
+        np.testing.assert_allclose(values, t.positions * 1000, atol=5e-7, rtol=0)  # %.6f in mm
+        np.testing.assert_allclose(list(table.getIndependentColumn()), t.times, atol=5e-9, rtol=0)
+
+
+def test_chunked_writer_equals_write_trc(tmp_path):
+    t = _synthetic(n=25)
+    write_trc(tmp_path / "a.trc", t)
+    with open(tmp_path / "b.trc", "w") as handle:
+        writer = TrcWriter(handle, t.names, t.rate, t.n_frames, file_name="a.trc")
+        for start in range(0, 25, 7):
+            writer.write(t.times[start:start + 7], t.positions[start:start + 7])
+        writer.close()
+    assert (tmp_path / "a.trc").read_text() == (tmp_path / "b.trc").read_text()
+
+
+def test_writer_checks_declared_frames_and_refuses_its_source(tmp_path):
+    with open(tmp_path / "c.trc", "w") as handle:
+        writer = TrcWriter(handle, ["A"], 100, 3)
+        writer.write([0.0], np.zeros((1, 1, 3)))
+        with pytest.raises(ValueError, match="declares 3 frames but 1 were written"):
+            writer.close()
+    path = tmp_path / "src.trc"
+    path.write_text(trc_text(["A"], trc_rows([[1, 2, 3]])))
+    t = read_trc(path)
+    with pytest.raises(ConfigError, match="would overwrite the input"):
+        write_trc(path, t)
+    assert read_trc(path).positions.tolist() == t.positions.tolist()
