@@ -40,6 +40,78 @@ def _add_info(sub) -> None:
     p.set_defaults(func=_cmd_info)
 
 
+def _progress(args, label: str):
+    """A one-line progress display on stderr (None when quiet or not a terminal)."""
+    if getattr(args, "quiet", False) or not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        end = "\n" if done >= total else ""
+        print(f"\r{label}: {done}/{total} frames", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def _parse_weights(items) -> dict | None:
+    if not items:
+        return None
+    weights = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            weights[name] = float(value) if sep else 1.0
+        except ValueError:
+            raise OsimcalError(f"--weight {item!r}: expected NAME=WEIGHT with a number") from None
+    return weights
+
+
+def _cmd_ik(args) -> int:
+    from pathlib import Path
+
+    from .ik import inverse_kinematics, read_ik_setup, write_ik_outputs
+    from .ik.setup import setup_file
+    from .model import load_model
+
+    setup = read_ik_setup(args.setup) if args.setup else None
+    model_path = args.model or (setup_file(setup, "model_file") if setup else None)
+    trial_path = args.trial or (setup_file(setup, "marker_file") if setup else None)
+    output = args.output or (setup.output_motion_file if setup else None)
+    if model_path is None or trial_path is None or output is None:
+        raise OsimcalError("ik needs a model, a trial and an output (-o), on the command line or in --setup")
+    start, end = args.start, args.end
+    if setup and setup.time_range and start is None and end is None:
+        start, end = setup.time_range
+    weights = _parse_weights(args.weight)
+    if weights is None and setup is not None and setup.tasks.marker_weights:
+        weights = setup.tasks.marker_weights
+    tasks = setup.tasks.coordinate_tasks if setup else ()
+    coordinate_file = setup_file(setup, "coordinate_file") if setup else None
+    model = load_model(model_path, markers=args.markers)
+    result = inverse_kinematics(model, trial_path, weights, start=start, end=end, coordinate_tasks=tasks,
+                                coordinate_file=coordinate_file, rotate=args.rotate, progress=_progress(args, "IK"))
+    inputs = [p for p in (model_path, trial_path, args.markers, args.setup) if p]
+    written = write_ik_outputs(model, result, output, args.errors, inputs=inputs)
+    print(result.summary())
+    for path in written:
+        print(f"wrote {Path(path)}")
+    return 0
+
+
+def _add_ik(sub) -> None:
+    p = sub.add_parser("ik", help="inverse kinematics of a trial -> .mot (OpenSim IK format)")
+    p.add_argument("model", nargs="?", help="OpenSim model (.osim); optional with --setup")
+    p.add_argument("trial", nargs="?", help="marker trial (.trc or .c3d); optional with --setup")
+    p.add_argument("-o", "--output", help="output .mot (degrees for rotational coordinates)")
+    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model")
+    p.add_argument("--setup", help="OpenSim InverseKinematicsTool setup .xml (weights, tasks, time range, files)")
+    p.add_argument("--start", type=float, help="first time (s)")
+    p.add_argument("--end", type=float, help="last time (s)")
+    p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
+    p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat); only these markers are tracked")
+    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers (see convert)")
+    p.set_defaults(func=_cmd_ik)
+
+
 def _cmd_convert(args) -> int:
     """Dispatch `osimcal convert` on the input suffix: motion capture -> .trc, models -> models."""
     from pathlib import Path
@@ -78,7 +150,7 @@ def _add_convert(sub) -> None:
     p.set_defaults(func=_cmd_convert)
 
 
-_COMMANDS = [_add_info, _add_convert]
+_COMMANDS = [_add_info, _add_ik, _add_convert]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,229 @@
+"""Inverse kinematics of a whole trial: the Python API and the files OpenSim users expect."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import refuse_overwrite_input
+from ..errors import ConfigError, OsimcalWarning
+from ..kinematics.motion import coordinates_from_motion, write_coordinates
+from ..mocap import MarkerTrajectories, read_markers, read_motion, write_motion
+from .setup import CoordinateTask
+from .solver import IKProblem, marker_errors, solve_trial
+
+__all__ = ["IKResult", "build_problem", "inverse_kinematics", "write_marker_errors", "MIN_MARKERS"]
+
+MIN_MARKERS = 3
+"""A frame with fewer tracked markers present is marked as failed (its pose is not determined)."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """IK of one trial.
+
+    times (N,) s; q (N, n_coordinates) rad / m (coupled coordinates filled); marker_names (K,)
+    tracked markers; errors (N, K) model-to-measured distances in m (NaN where missing);
+    weights (K,); failed (N,) frames with fewer than MIN_MARKERS markers; cost (N,) weighted
+    objective; iterations (N,); ignored: notes on markers left out.
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    marker_names: tuple
+    errors: np.ndarray
+    weights: np.ndarray
+    failed: np.ndarray
+    cost: np.ndarray
+    iterations: np.ndarray
+    notes: tuple = field(default_factory=tuple)
+
+    @property
+    def rms(self) -> np.ndarray:
+        """Per-frame RMS marker error (N,) in m over the markers present (NaN if none)."""
+        present = ~np.isnan(self.errors)
+        total = np.where(present, self.errors, 0.0) ** 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.sqrt(total.sum(axis=1) / present.sum(axis=1))
+
+    @property
+    def max_error(self) -> np.ndarray:
+        """Per-frame largest marker error (N,) in m (NaN if no marker is present)."""
+        worst = np.where(np.isnan(self.errors), -np.inf, self.errors).max(axis=1)
+        return np.where(np.isfinite(worst), worst, np.nan)
+
+    def summary(self) -> str:
+        ok = ~self.failed
+        per_marker = np.nanmean(self.errors[ok], axis=0) if ok.any() else np.full(len(self.marker_names), np.nan)
+        worst = int(np.nanargmax(per_marker)) if np.isfinite(per_marker).any() else 0
+        lines = [
+            f"IK: {len(self.times)} frames, {len(self.marker_names)} markers, {int(self.failed.sum())} failed frames",
+            f"  marker RMS: mean {1000 * np.nanmean(self.rms[ok]):.2f} mm, worst frame {1000 * np.nanmax(self.rms[ok]):.2f} mm;"
+            f" largest single error {1000 * np.nanmax(self.max_error[ok]):.2f} mm",
+            f"  worst marker: {self.marker_names[worst]} (mean {1000 * per_marker[worst]:.2f} mm)",
+        ]
+        return "\n".join(lines + [f"  note: {n}" for n in self.notes])
+
+
+def _tracked_markers(model, trial: MarkerTrajectories, weights):
+    model_names = set(model.marker_names)
+    trial_names = set(trial.names)
+    notes = []
+    if weights is None:
+        tracked = {n: 1.0 for n in model.marker_names if n in trial_names}
+        absent_model = sorted(trial_names - model_names)
+        if absent_model:
+            notes.append(f"trial markers not in the model, ignored: {', '.join(absent_model)}")
+    else:
+        tracked = {}
+        for name, w in weights.items():
+            if w <= 0:
+                continue
+            if name not in model_names:
+                notes.append(f"weighted marker '{name}' is not in the model, ignored")
+            elif name not in trial_names:
+                notes.append(f"weighted marker '{name}' is not in the trial, ignored")
+            else:
+                tracked[name] = float(w)
+    absent_trial = [n for n in model.marker_names if n not in trial_names]
+    if absent_trial:
+        notes.append(f"model markers without data, ignored: {', '.join(absent_trial)}")
+    if not tracked:
+        raise ConfigError(f"{trial.source or 'trial'}: no marker of the trial matches a model marker "
+                          f"(model has {', '.join(model.marker_names[:8])}...; trial has {', '.join(trial.names[:8])}...)")
+    return tracked, notes
+
+
+def _unobserved(model, markers, free) -> list[str]:
+    """Names of free coordinates that move none of the tracked markers (in the default pose)."""
+    from ..kinematics.forward import kinematic_state, markers_from_state, point_jacobian
+
+    bodies = np.array([model.markers[k].body for k in markers], dtype=int)
+    local = np.array([model.markers[k].location_in_body for k in markers]).reshape(-1, 3)
+    state = kinematic_state(model, model.default_q[None], jacobian=True)
+    J = point_jacobian(state, bodies, markers_from_state(state, bodies, local))[0]
+    moves = np.abs(J).max(axis=(0, 1)) > 1e-12
+    return [model.coordinates[i].name for i, f, m in zip(model.independent, free, moves) if f and not m]
+
+
+def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tasks=(), coordinate_values=None) -> tuple[IKProblem, list]:
+    """The IK problem of a trial (see `IKProblem`) and notes on markers left out.
+
+    weights : {marker name: weight} (only these are tracked) or None (all common markers, 1).
+    coordinate_tasks : `CoordinateTask`s; from_file tasks take `coordinate_values` (N, n_coordinates).
+    """
+    tracked, notes = _tracked_markers(model, trial, weights)
+    names = [n for n in model.marker_names if n in tracked]
+    markers = np.array([model.marker_index(n) for n in names], dtype=int)
+    targets = trial.select(names).positions
+    ind = list(model.independent)
+    coords = [model.coordinates[i] for i in ind]
+    free = np.array([not c.locked for c in coords])
+    lower = np.array([c.range[0] if c.clamped else -np.inf for c in coords])
+    upper = np.array([c.range[1] if c.clamped else np.inf for c in coords])
+    index, values, task_w = [], [], []
+    for task in coordinate_tasks:
+        if task.name not in model.coordinate_names:
+            notes.append(f"coordinate task '{task.name}' names no model coordinate, ignored")
+            continue
+        full_i = model.coordinate_index(task.name)
+        if full_i not in ind:
+            notes.append(f"coordinate task '{task.name}' is on a coupled coordinate, ignored")
+            continue
+        c = model.coordinates[full_i]
+        if task.value_type == "from_file":
+            if coordinate_values is None:
+                raise ConfigError(f"coordinate task '{task.name}' takes its value from a coordinate file, but none was given")
+            v = coordinate_values[:, full_i]
+        else:
+            v = np.full(trial.n_frames, c.default_value if task.value_type == "default_value" else task.value)
+        index.append(ind.index(full_i))
+        values.append(v)
+        task_w.append(task.weight)
+    blind = _unobserved(model, markers, free)
+    if blind:
+        notes.append(f"coordinates no tracked marker moves (held at their start values): {', '.join(blind)}")
+    problem = IKProblem(
+        model=model,
+        markers=markers,
+        targets=np.ascontiguousarray(targets),
+        weights=np.array([tracked[n] for n in names]),
+        free=free,
+        lower=lower,
+        upper=upper,
+        base=model.default_q,
+        task_index=np.array(index, dtype=int),
+        task_values=np.array(values).T.reshape(trial.n_frames, len(index)),
+        task_weights=np.array(task_w, dtype=float),
+    )
+    return problem, notes
+
+
+def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coordinate_tasks=(),
+                       coordinate_file=None, rotate=None, progress=None, stride=None) -> IKResult:
+    """Inverse kinematics of a trial.
+
+    Parameters
+    ----------
+    model : `Model`.
+    trial : `MarkerTrajectories` or a .trc/.c3d path.
+    weights : {marker name: weight}; None tracks every model marker the trial has, weight 1.
+    start, end : time window in s (inclusive); None for the trial's ends.
+    coordinate_tasks : IK coordinate tasks (`osimcal.ik.setup.CoordinateTask`).
+    coordinate_file : .mot/.sto giving the from_file task values.
+    rotate : lab-to-model rotation spec for a path `trial` (see `osimcal.mocap.lab_rotation`).
+    progress : callable(done, total) for progress display.
+    stride : coarse-pass frame stride (default: about 0.1 s of frames).
+
+    Returns
+    -------
+    IKResult
+    """
+    if not isinstance(trial, MarkerTrajectories):
+        trial = read_markers(trial, rotate=rotate)
+    trial = trial.between(start, end)
+    coordinate_values = None
+    if coordinate_file is not None:
+        table = read_motion(coordinate_file)
+        q_file = coordinates_from_motion(model, table)
+        coordinate_values = np.stack([np.interp(trial.times, table.times, q_file[:, i]) for i in range(q_file.shape[1])], axis=1)
+    tasks = [t if isinstance(t, CoordinateTask) else CoordinateTask(*t) for t in coordinate_tasks]
+    problem, notes = build_problem(model, trial, weights, tasks, coordinate_values)
+    for note in notes:
+        warnings.warn(note, OsimcalWarning, stacklevel=2)
+    if stride is None:
+        stride = max(1, int(round(0.1 * trial.rate))) if trial.rate > 0 else 8
+    u0 = problem.base[model.independent]
+    u, cost, iterations = solve_trial(problem, u0, stride=stride, progress=progress)
+    errors = marker_errors(problem, u)
+    present = (~np.isnan(problem.targets[..., 0])).sum(axis=1)
+    failed = present < MIN_MARKERS
+    if failed.any():
+        warnings.warn(f"{int(failed.sum())} frames have fewer than {MIN_MARKERS} tracked markers and are marked as failed", OsimcalWarning, stacklevel=2)
+    return IKResult(trial.times.copy(), problem.full(u), tuple(model.marker_names[k] for k in problem.markers), errors,
+                    problem.weights, failed, cost, iterations, tuple(notes))
+
+
+def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
+    """Marker errors as an OpenSim .sto: per frame total squared error, RMS, max (m), failed
+    flag, then each marker's distance (m)."""
+    refuse_overwrite_input(path, inputs)
+    e = result.errors
+    with np.errstate(invalid="ignore"):
+        total = np.nansum(e**2, axis=1)
+    columns = ["total_squared_error", "marker_error_RMS", "marker_error_max", "failed", *result.marker_names]
+    values = np.column_stack([total, result.rms, result.max_error, result.failed.astype(float), e])
+    write_motion(path, result.times, columns, values, in_degrees=False, name="Marker errors")
+
+
+def write_ik_outputs(model, result: IKResult, motion_path, errors_path=None, *, inputs=()) -> list[Path]:
+    """Write the .mot (and the marker-error .sto); returns the paths written."""
+    write_coordinates(motion_path, model, result.times, result.q, inputs=inputs)
+    written = [Path(motion_path)]
+    if errors_path is not None:
+        write_marker_errors(errors_path, result, inputs=inputs)
+        written.append(Path(errors_path))
+    return written

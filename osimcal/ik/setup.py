@@ -1,0 +1,133 @@
+"""OpenSim InverseKinematicsTool setup files and IK task sets.
+
+Paths in a setup are relative to the setup file's folder; "Unassigned" and empty mean unset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import OsimParseError
+from ..model.parse import read_document
+from ..model.xmlutil import bool_of, child, describe, elements, float_of, text_of
+
+__all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file"]
+
+
+@dataclass(frozen=True)
+class CoordinateTask:
+    """IKCoordinateTask: keep a coordinate near a value. value_type: default_value | manual_value | from_file."""
+
+    name: str
+    weight: float
+    value_type: str = "default_value"
+    value: float = 0.0
+
+
+@dataclass(frozen=True)
+class TaskSet:
+    """Applied marker weights (name -> weight) and coordinate tasks of an IKTaskSet."""
+
+    marker_weights: dict = field(default_factory=dict)
+    coordinate_tasks: tuple = ()
+    disabled_markers: tuple = ()
+
+
+@dataclass(frozen=True)
+class IKSetup:
+    """The parts of an InverseKinematicsTool setup osimcal uses (paths resolved)."""
+
+    path: Path
+    model_file: Path | None
+    marker_file: Path | None
+    coordinate_file: Path | None
+    output_motion_file: Path | None
+    time_range: tuple | None
+    tasks: TaskSet
+    accuracy: float = 1e-5
+    constraint_weight: float = np.inf
+
+
+def _path(base: Path, value: str | None) -> Path | None:
+    if value is None or value.strip() in ("", "Unassigned"):
+        return None
+    p = Path(value.strip())
+    return p if p.is_absolute() else base / p
+
+
+def _tasks_from(element, path) -> TaskSet:
+    weights, coords, disabled = {}, [], []
+    for task in elements(child(element, "objects")):
+        name = task.get("name")
+        apply = bool_of(task, "apply", True, path)
+        weight = float_of(task, "weight", 1.0, path)
+        if task.tag == "IKMarkerTask":
+            if apply and weight > 0:
+                weights[name] = weight
+            else:
+                disabled.append(name)
+        elif task.tag == "IKCoordinateTask":
+            if apply and weight > 0:
+                value_type = text_of(task, "value_type", "default_value")
+                if value_type not in ("default_value", "manual_value", "from_file"):
+                    raise OsimParseError(path, f"{describe(task)} has an unknown value_type '{value_type}'", task.sourceline)
+                coords.append(CoordinateTask(name, weight, value_type, float_of(task, "value", 0.0, path)))
+        else:
+            raise OsimParseError(path, f"unknown IK task type {describe(task)}", task.sourceline)
+    return TaskSet(weights, tuple(coords), tuple(disabled))
+
+
+def read_task_set(path) -> TaskSet:
+    """An IKTaskSet file (``<OpenSimDocument><IKTaskSet>``)."""
+    path = Path(path)
+    root = read_document(path).getroot()
+    ts = root if root.tag == "IKTaskSet" else child(root, "IKTaskSet")
+    if ts is None:
+        raise OsimParseError(path, "no <IKTaskSet> element", root.sourceline)
+    return _tasks_from(ts, path)
+
+
+def read_ik_setup(path) -> IKSetup:
+    """Read an OpenSim ``InverseKinematicsTool`` setup file."""
+    path = Path(path)
+    root = read_document(path).getroot()
+    tool = root if root.tag == "InverseKinematicsTool" else child(root, "InverseKinematicsTool")
+    if tool is None:
+        raise OsimParseError(path, "no <InverseKinematicsTool> element: not an IK setup file", root.sourceline)
+    base = path.parent
+    ts = child(tool, "IKTaskSet")
+    if ts is not None and ts.get("file"):
+        tasks = read_task_set(_path(base, ts.get("file")))
+    else:
+        tasks = _tasks_from(ts, path) if ts is not None else TaskSet()
+    time_range = None
+    text = text_of(tool, "time_range")
+    if text:
+        values = [float(v) for v in text.replace("Inf", "inf").split()]
+        if len(values) != 2:
+            raise OsimParseError(path, f"<time_range> needs two numbers, has '{text}'", child(tool, "time_range").sourceline)
+        time_range = (values[0], values[1])
+    cw = text_of(tool, "constraint_weight", "inf")
+    setup = IKSetup(
+        path=path,
+        model_file=_path(base, text_of(tool, "model_file")),
+        marker_file=_path(base, text_of(tool, "marker_file")),
+        coordinate_file=_path(base, text_of(tool, "coordinate_file")),
+        output_motion_file=_path(base, text_of(tool, "output_motion_file")),
+        time_range=time_range,
+        tasks=tasks,
+        accuracy=float_of(tool, "accuracy", 1e-5, path),
+        constraint_weight=float(cw.replace("Inf", "inf")),
+    )
+    return setup
+
+
+def setup_file(setup, label: str):
+    """The path a setup names under `label`, checked to exist (error naming the setup file)."""
+    p = getattr(setup, label)
+    if p is not None and not Path(p).exists():
+        raise OsimParseError(setup.path, f"<{label}> names a file that does not exist: {p}")
+    return p

@@ -1,0 +1,54 @@
+"""Coordinates between OpenSim motion files and SI arrays.
+
+OpenSim writes rotational coordinates in degrees when ``inDegrees=yes`` and everything else
+(translational and coupled coordinates) as is; inside osimcal they are radians and metres.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..atomic import refuse_overwrite_input
+from ..errors import OsimcalWarning
+from ..mocap.motion import MotionTable, coordinate_name, write_motion
+
+__all__ = ["coordinates_from_motion", "write_coordinates"]
+
+
+def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
+    """Coordinates (N, n_coordinates) in rad / m from a .mot/.sto table.
+
+    Columns are matched by coordinate name (bare, or as ``/jointset/<joint>/<coord>/value``).
+    Coordinates the file lacks take their default value (warned); coupled coordinates are then
+    recomputed from their constraints by the kinematics.
+    """
+    bare = [coordinate_name(c) for c in table.columns]
+    q = np.tile(np.array([c.default_value for c in model.coordinates], dtype=float), (table.n_rows, 1))
+    missing = []
+    for i, c in enumerate(model.coordinates):
+        if c.name in bare:
+            values = table.values[:, bare.index(c.name)]
+            q[:, i] = np.radians(values) if (table.in_degrees and c.motion_type == "rotational") else values
+        else:
+            missing.append(c.name)
+    dependent = {model.coordinates[c.dependent].name for c in model.couplers}
+    missing = [m for m in missing if m not in dependent]
+    if missing:
+        warnings.warn(f"motion file lacks coordinates {', '.join(missing)}: default values used", OsimcalWarning, stacklevel=2)
+    names = set(model.coordinate_names)
+    unknown = [c for c, b in zip(table.columns, bare) if b not in names and not c.endswith("/speed")]
+    if unknown:
+        shown = ", ".join(unknown[:8]) + (", ..." if len(unknown) > 8 else "")
+        warnings.warn(f"motion file columns not in the model are ignored: {shown}", OsimcalWarning, stacklevel=2)
+    return q
+
+
+def write_coordinates(path, model, times, q, *, inputs=(), name: str = "Coordinates") -> None:
+    """Write coordinates (N, n_coordinates) as OpenSim's IK tool does: rotational in degrees."""
+    values = np.array(q, dtype=float)
+    rotational = model.rotational
+    values[:, rotational] = np.degrees(values[:, rotational])
+    refuse_overwrite_input(path, inputs)
+    write_motion(path, times, model.coordinate_names, values, in_degrees=True, name=name)
