@@ -107,10 +107,19 @@ class _JointPlan:
     t_fixed: np.ndarray
     translations: tuple  # (coordinate, function or None, axis)
     radii: np.ndarray | None
-    R_P_F: np.ndarray
-    p_P_F: np.ndarray
-    R_M_B: np.ndarray
-    p_M_B: np.ndarray
+    R_P_F: np.ndarray | None  # None: identity / zero, skipped
+    p_P_F: np.ndarray | None
+    R_M_B: np.ndarray | None
+    p_M_B: np.ndarray | None
+
+
+def _unless_identity(R):
+    """None for an exact identity rotation (its products are skipped), else a copy."""
+    return None if np.array_equal(R, np.eye(3)) else np.array(R)
+
+
+def _unless_zero(p):
+    return None if not np.any(p) else np.array(p)
 
 
 def build_plan(model) -> tuple:
@@ -143,7 +152,8 @@ def build_plan(model) -> tuple:
                 merged.append(op)
         X_M_B = invert(joint.X_B_M)
         plans.append(_JointPlan(joint.parent, tuple(merged), t_fixed, tuple(translations), joint.ellipsoid_radii,
-                                joint.X_P_F[:3, :3].copy(), joint.X_P_F[:3, 3].copy(), X_M_B[:3, :3], X_M_B[:3, 3]))
+                                _unless_identity(joint.X_P_F[:3, :3]), _unless_zero(joint.X_P_F[:3, 3]),
+                                _unless_identity(X_M_B[:3, :3]), _unless_zero(X_M_B[:3, 3])))
     position = {c: k for k, c in enumerate(model.independent)}
     columns = {c: (position[c],) for c in position}
     for cp in model.couplers:
@@ -208,12 +218,12 @@ def kinematic_state(model, q, *, jacobian: bool = False, couple: bool = True) ->
         if plan.radii is not None:
             t = t + plan.radii * z_M
         R_G_P, p_G_P = R_all[:, plan.parent], p_all[:, plan.parent]
-        R_G_F = R_G_P @ plan.R_P_F
-        p_G_F = _mv(R_G_P, plan.p_P_F) + p_G_P
+        R_G_F = R_G_P if plan.R_P_F is None else R_G_P @ plan.R_P_F
+        p_G_F = p_G_P if plan.p_P_F is None else _mv(R_G_P, plan.p_P_F) + p_G_P
         R_G_M = R_G_F @ R_F_M
         p_G_M = _mv(R_G_F, t) + p_G_F
-        R_all[:, b] = R_G_M @ plan.R_M_B
-        p_all[:, b] = _mv(R_G_M, plan.p_M_B) + p_G_M
+        R_all[:, b] = R_G_M if plan.R_M_B is None else R_G_M @ plan.R_M_B
+        p_all[:, b] = p_G_M if plan.p_M_B is None else _mv(R_G_M, plan.p_M_B) + p_G_M
         if not jacobian:
             continue
         W[:, b] = W[:, plan.parent]
