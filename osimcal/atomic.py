@@ -26,6 +26,12 @@ def refuse_overwrite_input(output, inputs) -> None:
             raise ConfigError(f"output {output} would overwrite the input {path}; choose another name")
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "w", *, inputs=(), encoding: str | None = "utf-8", newline: str | None = None):
     """Open a temporary file for writing that replaces `path` only when the block succeeds.
@@ -48,6 +54,7 @@ def atomic_write(path, mode: str = "w", *, inputs=(), encoding: str | None = "ut
             handle = os.fdopen(fd, mode, encoding=encoding, newline=newline)
         with handle:
             yield handle
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -112,6 +112,85 @@ def _add_ik(sub) -> None:
     p.set_defaults(func=_cmd_ik)
 
 
+def _cmd_calibrate(args) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    from .calibration.setup import CalibrationSetup, read_setup, template
+
+    if args.print_setup:
+        print(template())
+        return 0
+    if args.setup:
+        setup = read_setup(args.setup)
+    elif args.model is None:
+        from .calibration.default_job import default_setup
+
+        setup = default_setup()
+    else:
+        setup = CalibrationSetup(model_file=Path(args.model), trial_files=tuple(Path(t) for t in args.trials))
+    options = setup.options
+    overrides = {k: v for k, v in (("frames", args.frames), ("subset", args.subset), ("seed", args.seed),
+                                    ("bootstrap", args.bootstrap)) if v is not None}
+    if args.symmetric:
+        overrides["symmetric"] = True
+    if args.uncertain:
+        overrides["uncertain"] = dict(_parse_uncertain(u) for u in args.uncertain)
+    if args.weight:
+        overrides["weights"] = _parse_weights(args.weight)
+    setup = dataclasses.replace(
+        setup,
+        options=dataclasses.replace(options, **overrides),
+        marker_set_file=Path(args.markers) if args.markers else setup.marker_set_file,
+        static_file=Path(args.static) if args.static else setup.static_file,
+        static_time_range=tuple(args.static_range) if args.static_range else setup.static_time_range,
+        height=args.height if args.height is not None else setup.height,
+        mass=args.mass if args.mass is not None else setup.mass,
+        lab_axes=args.rotate or setup.lab_axes,
+        filter_cutoff=args.filter if args.filter is not None else setup.filter_cutoff,
+        results_directory=Path(args.output) if args.output else setup.results_directory,
+    )
+    from .calibration.report_text import print_result
+    from .calibration.run import run_setup
+
+    say = None if args.quiet else (lambda message: print(message, file=sys.stderr, flush=True))
+    result, written = run_setup(setup, progress=say)
+    print_result(result, setup)
+    print(f"outputs in {Path(setup.results_directory or 'calibration_out').resolve()}:")
+    for path in written:
+        print(f"  {Path(path).name}")
+    return 0
+
+
+def _parse_uncertain(item: str):
+    name, _, axes = item.partition(":")
+    return name, (axes or "xyz").lower()
+
+
+def _add_calibrate(sub) -> None:
+    p = sub.add_parser("calibrate", help="calibrate segment lengths and marker placements (the paper's method)")
+    p.add_argument("model", nargs="?", help="generic OpenSim model (.osim); none: the shipped default job")
+    p.add_argument("trials", nargs="*", help="motion trials (.trc or .c3d)")
+    p.add_argument("--setup", help="osimcal calibration setup .xml (see --print-setup)")
+    p.add_argument("--print-setup", action="store_true", help="print a commented setup template and exit")
+    p.add_argument("--static", help="static trial (.trc or .c3d)")
+    p.add_argument("--static-range", nargs=2, type=float, metavar=("START", "END"), help="time range of the static trial (s)")
+    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model")
+    p.add_argument("--height", type=float, help="subject height (m): the initial uniform scale")
+    p.add_argument("--mass", type=float, help="subject mass (kg)")
+    p.add_argument("--frames", type=int, help="frames per geometric stage (default 30)")
+    p.add_argument("--subset", choices=["random", "even", "diverse"], help="frame choice (default random)")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--bootstrap", type=int, help="bootstrap resamples for the uncertainty (default 0)")
+    p.add_argument("--symmetric", action="store_true", help="left and right segments share a factor")
+    p.add_argument("--uncertain", action="append", metavar="MARKER[:AXES]", help="an uncertain marker and its free axes (repeat)")
+    p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat)")
+    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers")
+    p.add_argument("--filter", type=float, metavar="HZ", help="low-pass the markers (4th-order zero-lag Butterworth)")
+    p.add_argument("-o", "--output", help="output folder")
+    p.set_defaults(func=_cmd_calibrate)
+
+
 def _cmd_convert(args) -> int:
     """Dispatch `osimcal convert` on the input suffix: motion capture -> .trc, models -> models."""
     from pathlib import Path
@@ -129,13 +208,27 @@ def _cmd_convert(args) -> int:
             mapping=args.mapping,
         )
         return 0
+    if suffix == ".osim":
+        from .mesh.export import convert_model, export_scene
+
+        out_suffix = Path(args.output).suffix.lower()
+        if out_suffix in (".glb", ".gltf"):
+            export_scene(args.input, args.output, motion=args.motion, frame=args.frame, trial=args.markers,
+                         marker_set=args.marker_set, geometry=args.geometry, allow_missing=args.allow_missing_meshes,
+                         rotate=args.rotate)
+            return 0
+        if out_suffix == ".osim":
+            convert_model(args.input, args.output, bake=args.bake_meshes, geometry=args.geometry,
+                          allow_missing=args.allow_missing_meshes)
+            return 0
+        raise OsimcalError(f"{args.output}: a model converts to .glb/.gltf (scene) or .osim (4.x format), not '{out_suffix}'")
     raise OsimcalError(f"{args.input}: cannot convert files of type '{suffix}'")
 
 
 def _add_convert(sub) -> None:
-    p = sub.add_parser("convert", help="convert a trial (.c3d/.trc -> .trc)")
-    p.add_argument("input", help="input file (.c3d or .trc)")
-    p.add_argument("-o", "--output", required=True, help="output file (.trc)")
+    p = sub.add_parser("convert", help="convert a trial (.c3d/.trc -> .trc) or a model (.osim -> .glb/.gltf scene, 3.x .osim -> 4.x .osim)")
+    p.add_argument("input", help="input file (.c3d, .trc or .osim)")
+    p.add_argument("-o", "--output", required=True, help="output file (.trc; for a model .glb/.gltf or .osim)")
     p.add_argument(
         "--rotate",
         default=None,
@@ -147,10 +240,66 @@ def _add_convert(sub) -> None:
     p.add_argument("--fill-gaps", type=int, default=0, metavar="FRAMES",
                    help="fill gaps up to this many frames by cubic interpolation")
     p.add_argument("--mapping", default=None, help="TOML file mapping lab labels to model marker names")
+    m = p.add_argument_group("models (.osim input)")
+    m.add_argument("--motion", default=None, help="(.glb) coordinates (.mot/.sto) to pose the model; without --frame, an animation")
+    m.add_argument("--frame", type=int, default=None, metavar="K", help="(.glb) row K (0-based) of --motion, or frame K of --markers")
+    m.add_argument("--markers", default=None, metavar="TRIAL", help="(.glb) show a trial's markers (.trc/.c3d; --rotate applies)")
+    m.add_argument("--marker-set", default=None, metavar="XML", help="(.glb) OpenSim MarkerSet .xml to attach to the model")
+    m.add_argument("--geometry", action="append", default=[], metavar="DIR",
+                   help="extra folder to search for mesh files (repeatable; after the model's folder and its Geometry/)")
+    m.add_argument("--allow-missing-meshes", action="store_true", help="warn about mesh files not found and leave them out, instead of failing")
+    m.add_argument("--bake-meshes", choices=("vtp", "stl", "obj"), default=None,
+                   help="(.osim) write meshes scaled by their scale_factors into Geometry/ beside the output (scale_factors become 1 1 1)")
     p.set_defaults(func=_cmd_convert)
 
 
-_COMMANDS = [_add_info, _add_ik, _add_convert]
+def _cmd_scale(args) -> int:
+    """`osimcal scale`: uniform (--height) or OpenSim ScaleTool setup (--setup) scaling."""
+    from pathlib import Path
+
+    from .model import load_model
+    from .model.write import write_model
+    from .scaling import model_height, run_scale_setup, uniform_scale
+    from .scaling.rules import check_mass
+    from .scaling.uniform import check_height
+
+    if args.setup:
+        if args.model or args.height is not None:
+            raise OsimcalError("scale --setup takes the model and subject from the setup file: drop MODEL / --height")
+        run = run_scale_setup(args.setup, output_dir=args.output, set_defaults=args.set_defaults)
+        print(run.summary())
+        return 0
+    if not args.model or args.height is None or not args.output:
+        raise OsimcalError("scale needs MODEL --height H -o SCALED.osim, or --setup Setup_Scale.xml")
+    check_height(args.height)
+    check_mass(args.mass)
+    model = load_model(args.model, markers=args.markers)
+    measured, what = model_height(model, search_paths=args.geometry or ()) if args.model_height is None else (args.model_height, "")
+    reference = args.model_height if args.model_height is not None else measured
+    scaled = uniform_scale(model, args.height, args.mass, model_height_m=reference)
+    path = write_model(scaled, args.output, inputs=[p for p in (args.markers,) if p])
+    print(f"model height {reference:.4f} m ({'given' if args.model_height is not None else 'from ' + what}); "
+          f"subject {args.height:.4f} m; factor {args.height / reference:.6f} on {len(model.bodies)} bodies"
+          + (f"; mass {args.mass:g} kg" if args.mass is not None else ""))
+    print(f"wrote {Path(path)}")
+    return 0
+
+
+def _add_scale(sub) -> None:
+    p = sub.add_parser("scale", help="scale a model as OpenSim's ScaleTool does (uniform by height, or a Scale setup)")
+    p.add_argument("model", nargs="?", help="OpenSim model (.osim) to scale uniformly (not with --setup)")
+    p.add_argument("--height", type=float, help="subject height (m): factor = height / model height")
+    p.add_argument("--mass", type=float, help="subject mass (kg): body masses and inertias scaled to it")
+    p.add_argument("-o", "--output", help="scaled .osim (uniform), or output folder for --setup (default: beside the setup)")
+    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model (uniform)")
+    p.add_argument("--model-height", type=float, help="the model's height (m) instead of measuring it")
+    p.add_argument("--geometry", action="append", metavar="DIR", help="mesh folder for measuring the model height (repeat)")
+    p.add_argument("--setup", help="OpenSim ScaleTool setup .xml: measurements, manual scales, marker placement")
+    p.add_argument("--set-defaults", action="store_true", help="write the static pose as the placed model's default coordinates")
+    p.set_defaults(func=_cmd_scale)
+
+
+_COMMANDS = [_add_info, _add_ik, _add_calibrate, _add_convert, _add_scale]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,7 +13,7 @@ from ..errors import ConfigError, OsimcalWarning
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, read_markers, read_motion, write_motion
 from .setup import CoordinateTask
-from .solver import IKProblem, marker_errors, solve_trial
+from .solver import IKProblem, marker_errors, solve_trial, solve_warm
 
 __all__ = ["IKResult", "build_problem", "inverse_kinematics", "write_marker_errors", "MIN_MARKERS"]
 
@@ -163,7 +163,8 @@ def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tas
 
 
 def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coordinate_tasks=(),
-                       coordinate_file=None, rotate=None, progress=None, stride=None) -> IKResult:
+                       coordinate_file=None, rotate=None, progress=None, stride=None, initial=None,
+                       quiet: bool = False) -> IKResult:
     """Inverse kinematics of a trial.
 
     Parameters
@@ -177,6 +178,9 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     rotate : lab-to-model rotation spec for a path `trial` (see `osimcal.mocap.lab_rotation`).
     progress : callable(done, total) for progress display.
     stride : coarse-pass frame stride (default: about 0.1 s of frames).
+    initial : (N, n_coordinates) starting coordinates for every frame (a previous solution);
+        then all frames are solved at once from there, without the coarse-to-fine passes.
+    quiet : collect the notes in the result without warning.
 
     Returns
     -------
@@ -192,16 +196,21 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
         coordinate_values = np.stack([np.interp(trial.times, table.times, q_file[:, i]) for i in range(q_file.shape[1])], axis=1)
     tasks = [t if isinstance(t, CoordinateTask) else CoordinateTask(*t) for t in coordinate_tasks]
     problem, notes = build_problem(model, trial, weights, tasks, coordinate_values)
-    for note in notes:
+    for note in () if quiet else notes:
         warnings.warn(note, OsimcalWarning, stacklevel=2)
-    if stride is None:
-        stride = max(1, int(round(0.1 * trial.rate))) if trial.rate > 0 else 8
-    u0 = problem.base[model.independent]
-    u, cost, iterations = solve_trial(problem, u0, stride=stride, progress=progress)
+    if initial is not None:
+        initial = np.asarray(initial, dtype=float)
+        if initial.shape != (trial.n_frames, len(model.coordinates)):
+            raise ConfigError(f"initial coordinates must have shape ({trial.n_frames}, {len(model.coordinates)}), got {initial.shape}")
+        u, cost, iterations = solve_warm(problem, initial[:, model.independent], progress=progress)
+    else:
+        if stride is None:
+            stride = max(1, int(round(0.1 * trial.rate))) if trial.rate > 0 else 8
+        u, cost, iterations = solve_trial(problem, problem.base[model.independent], stride=stride, progress=progress)
     errors = marker_errors(problem, u)
     present = (~np.isnan(problem.targets[..., 0])).sum(axis=1)
     failed = present < MIN_MARKERS
-    if failed.any():
+    if failed.any() and not quiet:
         warnings.warn(f"{int(failed.sum())} frames have fewer than {MIN_MARKERS} tracked markers and are marked as failed", OsimcalWarning, stacklevel=2)
     return IKResult(trial.times.copy(), problem.full(u), tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, cost, iterations, tuple(notes))

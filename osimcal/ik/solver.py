@@ -26,7 +26,7 @@ from ..kinematics.forward import apply_couplers, cross, kinematic_state, markers
 from ..kinematics.transforms import skew
 from ..model.types import GROUND
 
-__all__ = ["IKProblem", "solve_batch", "solve_robust", "solve_trial", "marker_errors"]
+__all__ = ["IKProblem", "solve_batch", "solve_robust", "solve_trial", "solve_warm", "marker_errors"]
 
 
 @dataclass(frozen=True)
@@ -245,7 +245,7 @@ def _weighted_rms(problem: IKProblem, cost, frames) -> np.ndarray:
 
 
 POOR_FIT = 0.04
-"""A first-frame fit whose weighted RMS exceeds this (m) is retried from other starts."""
+"""A warm-started anchor fit whose weighted RMS exceeds this (m) is retried robustly."""
 
 
 def _branch_score(angles, default, lo, hi) -> np.ndarray:
@@ -291,19 +291,16 @@ def canonical_angles(problem: IKProblem, u, frames=None) -> np.ndarray:
 
 
 def solve_robust(problem: IKProblem, u0, frames):
-    """Frames solved without a warm start: from the best root-fitted start, then from the other
-    starts for the frames whose fit is poor (weighted RMS > POOR_FIT). Returns (u, cost)."""
+    """Frames solved without a warm start: every root-fitted start and the plain start solved
+    side by side in one batch, the best kept. Returns (u, cost)."""
     frames = np.asarray(frames)
-    starts = _root_starts(problem, u0, frames)
-    u, cost, _ = solve_batch(problem, starts[0], frames)
-    for alternative in starts[1:]:
-        poor = np.flatnonzero(_weighted_rms(problem, cost, frames) > POOR_FIT)
-        if poor.size == 0:
-            break
-        u_alt, c_alt, _ = solve_batch(problem, alternative[poor], frames[poor])
-        better = c_alt < cost[poor]
-        u[poor[better]], cost[poor[better]] = u_alt[better], c_alt[better]
-    return canonical_angles(problem, u, frames), cost
+    starts = _root_starts(problem, u0, frames)  # (S, F, n)
+    S = starts.shape[0]
+    u, cost, _ = solve_batch(problem, starts.reshape(S * frames.size, -1), np.tile(frames, S))
+    u, cost = u.reshape(S, frames.size, -1), cost.reshape(S, frames.size)
+    best = np.argmin(cost, axis=0)
+    pick = np.arange(frames.size)
+    return canonical_angles(problem, u[best, pick], frames), cost[best, pick]
 
 
 def _rescue(problem: IKProblem, u, cost, solved):
@@ -403,6 +400,26 @@ def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk:
     u = canonical_angles(problem, u)
     u[:, periodic] = np.unwrap(u[:, periodic], axis=0)
     u[:, periodic] -= 2 * np.pi * np.round(u[:1, periodic] / (2 * np.pi))
+    return u, cost, iterations
+
+
+def solve_warm(problem: IKProblem, u_init, *, chunk: int = 2000, progress=None):
+    """All frames at once (in chunks), each from its own start (a previous solution).
+
+    Returns u (N, n_independent), cost (N,), iterations (N,)."""
+    N = problem.n_frames
+    u = np.array(u_init, dtype=float)
+    cost = np.empty(N)
+    iterations = np.empty(N, dtype=int)
+    for first in range(0, N, chunk):
+        part = np.arange(first, min(N, first + chunk))
+        u[part], cost[part], iterations[part] = solve_batch(problem, u[part], part)
+        if progress is not None:
+            progress(int(part[-1]) + 1, N)
+    u, cost = _rescue(problem, u, cost, np.ones(N, dtype=bool))
+    periodic = periodic_coordinates(problem.model, problem)
+    u = canonical_angles(problem, u)
+    u[:, periodic] = np.unwrap(u[:, periodic], axis=0)
     return u, cost, iterations
 
 

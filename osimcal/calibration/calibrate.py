@@ -1,0 +1,258 @@
+"""The calibration loop (Muller, Germain, Pontonnier & Dumont, ISBS 2015).
+
+Start from the uniformly scaled model and an IK of every trial; then repeat
+  (1) with the joint coordinates of a subset of frames fixed, optimise the segment factors and
+      the uncertain markers' local positions (`stage1`);
+  (2) redo the IK of every frame with the new geometry (warm-started);
+until the mean marker distance changes by less than `tolerance` (5 %) between iterations.
+Afterwards the geometric stage is repeated on bootstrap resamples of the frames, at the
+converged coordinates, to give every factor, length and offset a spread and a 95 % interval.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, OsimcalWarning
+from ..ik import inverse_kinematics
+from .geometry import linear_geometry, scaled_model, segment_lengths
+from .joint import solve_joint
+from .parameters import build_parameters
+from .stage1 import Stage1Problem, solve_stage1, undetermined
+from .subsets import bootstrap_frames, choose_frames
+
+__all__ = ["CalibrationOptions", "CalibrationResult", "calibrate_trials"]
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Options of the method; defaults are the paper's where it gives them."""
+
+    frames: int = 30  # frames in the geometric stage
+    subset: str = "random"  # random | even | diverse
+    seed: int = 0
+    bootstrap: int = 0  # B resamples for the uncertainty (0: none)
+    factor_bounds: tuple = (0.8, 1.2)  # relative to the uniformly scaled model
+    max_displacement: float = 0.05  # m, per free marker axis
+    regularisation: float = 1e-5  # see osimcal.calibration.stage1
+    tolerance: float = 0.05  # relative change of the mean marker distance
+    max_iterations: int = 20
+    symmetric: bool = False
+    follow_parent: bool = True
+    uncertain: dict | None = None  # marker -> free axes; None: markers with fixed=false, xyz
+    weights: dict | None = None  # marker weights (IK and stage 1); None: 1 for every marker
+    static_frames: int = 5  # frames taken from the static trial
+    static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
+    tied: tuple = ()  # body names forced to follow their parent
+    joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
+
+
+@dataclass
+class CalibrationResult:
+    """Everything a calibration produced (see `osimcal.calibration.output` for the files)."""
+
+    model: object  # kinematic model with the calibrated geometry
+    generic: object  # the model before any scaling
+    uniform_factor: float
+    factors: np.ndarray  # (B,) absolute factors relative to the generic model
+    displacements: np.ndarray  # (M, 3) m, in body frames of the generic model
+    parameter_names: list
+    ik: dict  # trial name -> IKResult
+    history: list  # per iteration: mean error (m), criterion, factors
+    frames_used: list  # (trial name, frame index, time)
+    lengths: dict  # segment name -> length (m)
+    generic_lengths: dict
+    uncertainty: dict = field(default_factory=dict)
+    undetermined: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    converged: bool = False
+
+
+def _mean_error(results) -> float:
+    values = [r.errors[~r.failed].ravel() for r in results]
+    values = np.concatenate(values) if values else np.zeros(0)
+    values = values[~np.isnan(values)]
+    if values.size == 0:
+        raise ConfigError("every frame of every trial failed IK: nothing to calibrate on")
+    return float(values.mean())
+
+
+def _run_ik(model, trials, weights, initial=None, progress=None):
+    """IK of every trial; `initial` maps trial names to starting coordinates (N, n)."""
+    out = {}
+    for name, trial in trials.items():
+        init = None if initial is None else initial[name]
+        out[name] = inverse_kinematics(model, trial, weights, initial=init, quiet=True, progress=progress)
+    return out
+
+
+def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_factor: float = 1.0,
+                     options: CalibrationOptions = CalibrationOptions(), progress=None) -> CalibrationResult:
+    """Calibrate `model` (generic, unscaled) on named `MarkerTrajectories` (dict name -> trial).
+
+    static : the name of the static trial among `trials`, if any.
+    uniform_factor : the initial uniform scale (subject height / model height).
+    progress : callable(message: str) told of every iteration.
+    """
+    notes: list[str] = []
+    say = progress or (lambda message: None)
+    if options.static_use not in ("static", "dynamic", "both"):
+        raise ConfigError(f"static_use must be static, dynamic or both, got '{options.static_use}'")
+    if options.static_use == "static" and static is None:
+        raise ConfigError("static_use='static' needs a static trial")
+    units = {t.metadata.get("units") for t in trials.values()}
+    if len(units - {None}) > 1:
+        notes.append(f"trials were recorded in different units ({', '.join(sorted(u for u in units if u))}); all were converted to metres")
+    B = len(model.bodies)
+    k_base = np.full(B, float(uniform_factor))
+    names = model.marker_names
+    in_data = set().union(*(set(t.names) for t in trials.values()))
+    weights = options.weights
+    tracked = [i for i, n in enumerate(names) if n in in_data and (weights is None or weights.get(n, 0) > 0)]
+    if not tracked:
+        raise ConfigError("no model marker appears in the trials")
+    params = build_parameters(model, tracked, uncertain=options.uncertain, follow_parent=options.follow_parent,
+                              symmetric=options.symmetric, tied=options.tied)
+    if params.n == 0:
+        raise ConfigError("nothing to calibrate: no segment factor is free and no marker is uncertain")
+    w = np.zeros(len(names))
+    w[tracked] = [1.0 if weights is None else weights[names[i]] for i in tracked]
+    theta = np.r_[np.ones(params.n_factors), np.zeros(len(params.displacements))]
+
+    def geometry_of(theta):
+        kappa, d = params.split(theta)
+        T = params.tie_matrix()
+        driven = T.sum(axis=1) > 0
+        k = k_base * np.where(driven, T @ kappa, 1.0)
+        return k, d
+
+    k, d = geometry_of(theta)
+    current = scaled_model(model, k, d)
+    say(f"iteration 0: IK of {len(trials)} trial(s) with the uniformly scaled model (factor {uniform_factor:.4f})")
+    ik = _run_ik(current, trials, weights)
+    error = _mean_error(ik.values())
+    history = [{"iteration": 0, "mean_error_m": error, "criterion": None, "factors": k.tolist()}]
+    say(f"iteration 0: mean marker distance {1000 * error:.2f} mm")
+
+    # Candidate frames of the geometric stage: (trial, frame) pairs with an IK that did not fail.
+    pools = []
+    for t_i, (name, r) in enumerate(ik.items()):
+        is_static = name == static
+        if (options.static_use == "static" and not is_static) or (options.static_use == "dynamic" and is_static and len(trials) > 1):
+            continue
+        frames = np.flatnonzero(~r.failed)
+        pools.append((t_i, name, frames, options.static_frames if is_static else options.frames))
+    trial_names = list(trials)
+    chosen = []
+    for t_i, name, frames, count in pools:
+        cand = np.column_stack([np.full(frames.size, t_i), frames])
+        pick = choose_frames(cand, count, options.subset, options.seed + t_i, ik[name].q[frames])
+        chosen.append(cand[pick])
+    chosen = np.concatenate(chosen) if chosen else np.zeros((0, 2), int)
+    if chosen.shape[0] == 0:
+        raise ConfigError("no usable frame for the geometric stage")
+
+    def stage_problem(frames_pairs):
+        q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in frames_pairs])
+        targets = np.concatenate([_targets(trials[trial_names[t]], names, f) for t, f in frames_pairs])
+        return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
+                             options.factor_bounds, options.max_displacement, options.regularisation)
+
+    # Segments whose factor the frames cannot determine follow their parent (said, not hidden).
+    probe = stage_problem(chosen)
+    labels = [f"factor:{n}" for n in params.factor_names()]
+    weak = [name for name in undetermined(probe, theta, labels + [""] * len(params.displacements)) if name.startswith("factor:")]
+    if weak:
+        bodies = {model.bodies[b].name for i, grp in enumerate(params.groups) if f"factor:{params.factor_names()[i]}" in weak for b in grp}
+        notes.append("segment factors the motion does not determine, tied to their parent: " + ", ".join(sorted(bodies)))
+        params = build_parameters(model, tracked, uncertain=options.uncertain, follow_parent=options.follow_parent,
+                                  symmetric=options.symmetric, tied=tuple(options.tied) + tuple(bodies))
+        theta = np.r_[np.ones(params.n_factors), np.zeros(len(params.displacements))]
+
+    converged = False
+    ind = model.independent
+    free = np.array([not model.coordinates[i].locked for i in ind])
+    lower = np.array([model.coordinates[i].range[0] if model.coordinates[i].clamped else -np.inf for i in ind])
+    upper = np.array([model.coordinates[i].range[1] if model.coordinates[i].clamped else np.inf for i in ind])
+    for g in range(1, options.max_iterations + 1):
+        problem = stage_problem(chosen)
+        initial = {name: np.array(r.q) for name, r in ik.items()}
+        if options.joint:
+            q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in chosen])
+            theta, q_sub, _ = solve_joint(problem, theta, model, q_sub, free=free, lower=lower, upper=upper)
+            for row, (t, f) in enumerate(chosen):
+                initial[trial_names[t]][f] = q_sub[row]
+        else:
+            theta, _ = solve_stage1(problem, theta)
+        k, d = geometry_of(theta)
+        current = scaled_model(model, k, d)
+        ik = _run_ik(current, trials, weights, initial=initial)
+        new_error = _mean_error(ik.values())
+        criterion = abs(new_error - error) / error
+        history.append({"iteration": g, "mean_error_m": new_error, "criterion": criterion, "factors": k.tolist()})
+        say(f"iteration {g}: mean marker distance {1000 * new_error:.2f} mm (change {100 * criterion:.1f} %)")
+        error = new_error
+        if criterion < options.tolerance:
+            converged = True
+            break
+    if not converged:
+        notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
+
+    final_problem = stage_problem(chosen)
+    labels = [f"factor:{n}" for n in params.factor_names()] + [f"offset:{n}" for n in params.displacement_names()]
+    weak = undetermined(final_problem, theta, labels)
+    if weak:
+        notes.append("not determined by the motion (near-singular directions of the geometric stage): " + ", ".join(weak))
+    uncertainty = _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of) if options.bootstrap else {}
+    for n in notes:
+        warnings.warn(n, OsimcalWarning, stacklevel=2)
+    frames_used = [(trial_names[t], int(f), float(trials[trial_names[t]].times[f])) for t, f in chosen]
+    return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used,
+                             segment_lengths(model, k), segment_lengths(model, k_base), uncertainty, weak, notes, converged)
+
+
+def _targets(trial, names, frame) -> np.ndarray:
+    """(1, M, 3) measured positions of the model's markers in one frame (NaN where absent)."""
+    out = np.full((1, len(names), 3), np.nan)
+    index = {n: i for i, n in enumerate(trial.names)}
+    for m, n in enumerate(names):
+        if n in index:
+            out[0, m] = trial.positions[frame, index[n]]
+    return out
+
+
+def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of) -> dict:
+    """Stage 1 repeated on B resamples (with replacement) of each pool's frames, at the
+    converged coordinates: spread and 95 % interval of every factor, offset and length."""
+    rng = np.random.default_rng(options.seed + 7919)
+    samples, lengths = [], []
+    for _ in range(options.bootstrap):
+        pairs = []
+        for t_i, name, frames, count in pools:
+            pick = bootstrap_frames(frames.size, count, rng)
+            pairs.append(np.column_stack([np.full(pick.size, t_i), frames[pick]]))
+        pairs = np.concatenate(pairs)
+        q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
+        targets = np.concatenate([_targets(trials[trial_names[t]], model.marker_names, f) for t, f in pairs])
+        problem = Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
+                                options.factor_bounds, options.max_displacement, options.regularisation)
+        th, _ = solve_stage1(problem, theta)
+        samples.append(th)
+        lengths.append(list(segment_lengths(model, geometry_of(th)[0]).values()))
+    samples, lengths = np.array(samples), np.array(lengths)
+    k_samples = np.array([geometry_of(th)[0] for th in samples])
+
+    def stats(values):
+        return {"mean": float(np.mean(values)), "std": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
+                "ci95": [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]}
+
+    length_names = list(segment_lengths(model).keys())
+    return {
+        "resamples": int(options.bootstrap),
+        "factors": {model.bodies[b].name: stats(k_samples[:, b]) for b in range(len(model.bodies)) if params.follows[b] >= 0},
+        "offsets_m": {n: stats(samples[:, params.n_factors + i]) for i, n in enumerate(params.displacement_names())},
+        "lengths_m": {n: stats(lengths[:, i]) for i, n in enumerate(length_names)},
+    }

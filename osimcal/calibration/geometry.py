@@ -1,0 +1,177 @@
+"""Segment length factors and marker displacements acting on a model's kinematics.
+
+A segment's length factor k_b scales the segment isotropically about its proximal joint: the
+offsets of its child joints (parent-side offset frames and the translation functions of those
+joints), the child-side offset of its own joint, its markers, offset frames and centre of mass.
+This is OpenSim's scaling rule with equal factors on the three axes, so the calibrated model
+written through `osimcal.scaling` has the same kinematics as the one used here.
+
+A marker's displacement d_m (metres, in its body's frame, before the scaling) moves its location
+to k_b (l_m + d_m).
+
+For fixed coordinates, marker positions are linear in the factors:
+
+    x_m = A0_m + sum_c k_c A_mc + k_b(m) R_G_b(m) d_m
+
+which `LinearGeometry` evaluates (with its Jacobian) for stage 1 of the calibration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics.forward import kinematic_state
+from ..model.functions import LinearFunction, MultiplierFunction
+from ..model.types import GROUND, Frame, Marker, readonly
+
+__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths"]
+
+
+def _is_dof(function) -> bool:
+    return isinstance(function, LinearFunction) and function.is_identity
+
+
+def _scaled_translation_axes(joint, k_parent: float):
+    axes = []
+    for ax in joint.axes:
+        if ax.kind == "translation" and not _is_dof(ax.function) and k_parent != 1.0:
+            if isinstance(ax.function, MultiplierFunction):
+                function = MultiplierFunction(ax.function.function, ax.function.scale * k_parent)
+            else:
+                function = MultiplierFunction(ax.function, k_parent)
+            ax = dataclasses.replace(ax, function=function)
+        axes.append(ax)
+    return tuple(axes)
+
+
+def scaled_model(model, k, d=None):
+    """The model with segment factors k (n_bodies,) and marker displacements d (n_markers, 3).
+
+    The returned model shares the source's XML document (it is for kinematics only; write
+    calibrated models through `osimcal.calibration.output`).
+    """
+    k = np.asarray(k, dtype=float)
+    factor = lambda b: 1.0 if b == GROUND else float(k[b])  # noqa: E731
+    joints = []
+    for joint in model.joints:
+        X_P_F = np.array(joint.X_P_F)
+        X_P_F[:3, 3] *= factor(joint.parent)
+        X_B_M = np.array(joint.X_B_M)
+        X_B_M[:3, 3] *= factor(joint.child)
+        joints.append(dataclasses.replace(joint, X_P_F=readonly(X_P_F), X_B_M=readonly(X_B_M),
+                                          axes=_scaled_translation_axes(joint, factor(joint.parent))))
+    frames = {}
+    for path, f in model.frames.items():
+        X = np.array(f.X_B_F)
+        X[:3, 3] *= factor(f.body)
+        frames[path] = Frame(f.path, f.body, readonly(X))
+    markers = []
+    for i, m in enumerate(model.markers):
+        s = factor(m.body)
+        in_body = s * (m.location_in_body + (0.0 if d is None else d[i]))
+        X = frames[m.frame].X_B_F
+        location = X[:3, :3].T @ (in_body - X[:3, 3])
+        markers.append(Marker(m.name, m.frame, m.body, readonly(location), readonly(in_body), m.fixed, m.line))
+    bodies = tuple(dataclasses.replace(b, mass_center=readonly(factor(i) * b.mass_center)) for i, b in enumerate(model.bodies))
+    return dataclasses.replace(model, joints=tuple(joints), markers=tuple(markers), frames=frames, bodies=bodies)
+
+
+@dataclass(frozen=True)
+class LinearGeometry:
+    """Marker positions of fixed poses as a linear function of the segment factors.
+
+    A0 : (F, M, 3) the part no factor scales; A : (F, M, 3, B) the part each body's factor
+    scales (including the marker's own reference location); R : (F, M, 3, 3) the rotation of
+    each marker's body in ground (a displacement d moves the marker by k_b R d).
+    """
+
+    A0: np.ndarray
+    A: np.ndarray
+    R: np.ndarray
+    marker_bodies: np.ndarray
+
+    def positions(self, k, d) -> np.ndarray:
+        """(F, M, 3) for factors k (B,) and displacements d (M, 3)."""
+        kb = k[self.marker_bodies]
+        return self.A0 + self.A @ k + kb[None, :, None] * np.einsum("fmij,mj->fmi", self.R, d)
+
+
+def linear_geometry(model, q) -> LinearGeometry:
+    """The decomposition of the marker positions of model at coordinates q (F, n_coordinates)."""
+    state = kinematic_state(model, q)
+    q = state.q
+    F, B, M = q.shape[0], len(model.bodies), len(model.markers)
+    R, p = state.R, state.p  # ground last
+    # Per body: the pieces of its origin's position, by which factor scales them (-1: none).
+    origin_A = np.zeros((F, B + 1, 3, B))
+    origin_0 = np.zeros((F, B + 1, 3))
+    for b, joint in enumerate(model.joints):
+        P = joint.parent
+        R_G_F = R[:, P] @ joint.X_P_F[:3, :3]
+        scaled = np.einsum("fij,j->fi", R[:, P], joint.X_P_F[:3, 3])
+        unscaled = np.zeros((F, 3))
+        for ax in joint.axes:
+            if ax.kind != "translation":
+                continue
+            value = q[:, ax.coordinate] if ax.coordinate >= 0 else np.zeros(F)
+            v = np.broadcast_to(ax.function(value), (F,))
+            piece = np.einsum("fij,j->fi", R_G_F, ax.axis) * v[:, None]
+            if _is_dof(ax.function):
+                unscaled += piece
+            else:
+                scaled += piece
+        if joint.ellipsoid_radii is not None:
+            raise NotImplementedError(f"joint '{joint.name}': calibration of EllipsoidJoint offsets is not supported")
+        child_piece = -np.einsum("fij,j->fi", R[:, b], joint.X_B_M[:3, 3])
+        origin_A[:, b] = origin_A[:, P]
+        origin_0[:, b] = origin_0[:, P] + unscaled
+        if P != GROUND:
+            origin_A[:, b, :, P] += scaled
+        else:
+            origin_0[:, b] += scaled
+        origin_A[:, b, :, b] += child_piece
+    bodies = np.array([m.body for m in model.markers], dtype=int)
+    local = np.array([m.location_in_body for m in model.markers]).reshape(M, 3)
+    A = origin_A[:, bodies].copy()
+    A0 = origin_0[:, bodies].copy()
+    own = np.einsum("fmij,mj->fmi", R[:, bodies], local)
+    on_body = bodies != GROUND
+    A[:, np.flatnonzero(on_body), :, bodies[on_body]] += own[:, on_body].transpose(1, 0, 2)
+    A0[:, ~on_body] += own[:, ~on_body]
+    check = A0 + A.sum(axis=3)
+    expected = np.einsum("fmij,mj->fmi", R[:, bodies], local) + p[:, bodies]
+    if not np.allclose(check, expected, atol=1e-9):
+        raise AssertionError("internal: linear geometry does not reproduce the forward kinematics")
+    return LinearGeometry(A0, A, R[:, bodies], bodies)
+
+
+def segment_lengths(model, k=None) -> dict:
+    """Distances (m) between each body's proximal joint centre and its child joints' centres
+    in the default pose of the translation functions, times the body's factor.
+
+    Keys are 'parent->child' body names.
+    """
+    out = {}
+    q0 = model.default_q
+    for joint in model.joints:
+        P = joint.parent
+        if P == GROUND:
+            continue
+        parent_joint = model.joints[model.bodies[P].joint]
+        proximal = parent_joint.X_B_M[:3, 3]
+        distal = joint.X_P_F[:3, 3] + joint.X_P_F[:3, :3] @ _translation_at(joint, q0)
+        scale = 1.0 if k is None else float(k[P])
+        out[f"{model.bodies[P].name}->{model.bodies[joint.child].name}"] = scale * float(np.linalg.norm(distal - proximal))
+    return out
+
+
+def _translation_at(joint, q) -> np.ndarray:
+    t = np.zeros(3)
+    for ax in joint.axes:
+        if ax.kind == "translation" and not _is_dof(ax.function):
+            value = q[ax.coordinate] if ax.coordinate >= 0 else 0.0
+            t = t + float(np.asarray(ax.function(np.array([value])))[0]) * ax.axis
+    return t

@@ -1,0 +1,100 @@
+"""Files of a calibration: the calibrated .osim, per-trial IK .mot and marker-error .sto, and
+calibration.json (inputs, seed, frames used, every iteration, factors, lengths, offsets with
+their intervals, warnings). Everything is written to temporary files, then renamed; a
+half-finished run leaves no partial file in the output folder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_write
+from ..ik import write_ik_outputs
+from ..model.parse import model_from_tree
+from ..model.xmlutil import child, elements
+from ..model.write import write_model
+from .calibrate import CalibrationResult
+
+__all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
+
+
+def _fmt(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_mass_distribution: bool = True):
+    """The calibrated model with its XML document: the generic model scaled by OpenSim's rules
+    with each segment's factor on its three axes, then the markers moved to their calibrated
+    locations. Its kinematics are checked against the calibration's own (1e-9 m)."""
+    from ..scaling.rules import scale_model
+
+    generic = result.generic
+    factors = {b.name: float(result.factors[i]) for i, b in enumerate(generic.bodies)}
+    scaled = scale_model(generic, factors, mass=mass, preserve_mass_distribution=preserve_mass_distribution)
+    tree = scaled.document
+    root = tree.getroot()
+    model_el = root if root.tag == "Model" else child(root, "Model")
+    locations = {m.name: m.location for m in result.model.markers}
+    for marker in elements(child(child(model_el, "MarkerSet"), "objects")):
+        name = marker.get("name")
+        if name in locations:
+            loc = child(marker, "location")
+            loc.text = _fmt(locations[name])
+    calibrated = model_from_tree(tree, generic.path)
+    q = np.array([generic.default_q])
+    gap = np.abs(calibrated.marker_positions(q) - result.model.marker_positions(q)).max() if generic.markers else 0.0
+    if gap > 1e-9:
+        raise AssertionError(f"internal: the written model's markers differ from the calibrated kinematics by {gap:.2e} m")
+    return calibrated
+
+
+def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> dict:
+    """calibration.json content (plain data)."""
+    model = result.generic
+    ik = {name: {"frames": int(len(r.times)), "failed_frames": int(r.failed.sum()),
+                 "mean_marker_distance_m": float(np.nanmean(r.errors[~r.failed])) if (~r.failed).any() else None,
+                 "mean_rms_m": float(np.nanmean(r.rms[~r.failed])) if (~r.failed).any() else None}
+          for name, r in result.ik.items()}
+    offsets = {}
+    for i, m in enumerate(model.markers):
+        if np.any(result.displacements[i]):
+            offsets[m.name] = {"body": model.bodies[m.body].name if m.body >= 0 else "ground",
+                               "displacement_m": [float(v) for v in result.displacements[i]],
+                               "location_m": [float(v) for v in result.model.markers[i].location]}
+    return {
+        "inputs": inputs or {},
+        "uniform_factor": result.uniform_factor,
+        "converged": result.converged,
+        "iterations": result.history,
+        "frames_used": [{"trial": t, "frame": f, "time_s": s} for t, f, s in result.frames_used],
+        "factors": {b.name: float(result.factors[i]) for i, b in enumerate(model.bodies)},
+        "segment_lengths_m": result.lengths,
+        "generic_segment_lengths_m": result.generic_lengths,
+        "marker_offsets": offsets,
+        "uncertainty": result.uncertainty,
+        "undetermined": result.undetermined,
+        "ik": ik,
+        "warnings": list(result.warnings),
+    }
+
+
+def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None = None, input_files=(), mass=None,
+                      model_name: str | None = None) -> list[Path]:
+    """Write every output of a calibration into `outdir`; returns the paths written."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    stem = model_name or (Path(result.generic.path).stem if result.generic.path else "model")
+    written = []
+    calibrated = calibrated_document_model(result, mass=mass)
+    written.append(write_model(calibrated, outdir / f"{stem}_calibrated.osim", inputs=input_files))
+    for name, r in result.ik.items():
+        written += write_ik_outputs(result.model, r, outdir / f"{name}_ik.mot", outdir / f"{name}_marker_errors.sto", inputs=input_files)
+    summary = result_summary(result, inputs=inputs)
+    path = outdir / "calibration.json"
+    with atomic_write(path, inputs=input_files) as handle:
+        json.dump(summary, handle, indent=2)
+    written.append(path)
+    return written

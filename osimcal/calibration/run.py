@@ -1,0 +1,97 @@
+"""Running a calibration from files: read and prepare the trials, scale uniformly to the
+subject's height, calibrate, write the outputs and the filled-in setup."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from ..errors import ConfigError
+from ..mocap import lowpass, read_markers
+from ..model import load_model
+from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
+from .output import write_calibration
+from .setup import CalibrationSetup, check_setup, write_setup
+
+__all__ = ["calibrate", "run_setup", "trial_name"]
+
+
+def trial_name(path) -> str:
+    return Path(path).stem
+
+
+def _prepare(path, *, rotate, filter_hz, time_range=None):
+    trial = read_markers(path, rotate=None if rotate in (None, "none") else rotate)
+    if time_range is not None:
+        trial = trial.between(*time_range)
+    if filter_hz:
+        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz),
+                                    metadata=dict(trial.metadata, filter_hz=filter_hz))
+    return trial
+
+
+def uniform_factor_for(model, height) -> float:
+    """Subject height / model height (1 when no height is given)."""
+    if height is None:
+        return 1.0
+    if not height > 0:
+        raise ConfigError(f"subject height must be positive (m), got {height}")
+    from ..scaling.uniform import model_height
+
+    return float(height) / model_height(model)
+
+
+def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=None, height=None, mass=None,
+              rotate=None, filter_hz=None, options: CalibrationOptions = CalibrationOptions(), progress=None) -> CalibrationResult:
+    """Calibrate a generic model on motion trials (Python API).
+
+    Parameters
+    ----------
+    model : `Model` or .osim path (generic, unscaled).
+    trials : .trc/.c3d paths or {name: MarkerTrajectories}.
+    static : optional static trial (path or MarkerTrajectories).
+    markers : MarkerSet .xml to attach when `model` is a path.
+    height, mass : subject height (m) for the initial uniform scale, and mass (kg, for writing).
+    rotate : lab-to-model axes ('zup', 'none', 9 numbers); filter_hz : marker low-pass cut-off.
+    options : `CalibrationOptions`.
+
+    Returns
+    -------
+    CalibrationResult (write it with `osimcal.calibration.write_calibration`).
+    """
+    if isinstance(model, (str, Path)):
+        model = load_model(model, markers=markers)
+    named = {}
+    items = trials.items() if isinstance(trials, dict) else ((trial_name(t), t) for t in trials)
+    for name, trial in items:
+        named[name] = trial if not isinstance(trial, (str, Path)) else _prepare(trial, rotate=rotate, filter_hz=filter_hz)
+    static_name = None
+    if static is not None:
+        static_name = trial_name(static) if isinstance(static, (str, Path)) else "static"
+        if static_name in named:
+            static_name = f"{static_name}_static"
+        named[static_name] = static if not isinstance(static, (str, Path)) else _prepare(
+            static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
+    if not named:
+        raise ConfigError("calibration needs at least one trial")
+    return calibrate_trials(model, named, static=static_name, uniform_factor=uniform_factor_for(model, height),
+                            options=options, progress=progress)
+
+
+def run_setup(setup: CalibrationSetup, outdir=None, progress=None) -> tuple[CalibrationResult, list[Path]]:
+    """Run a calibration setup and write everything into `outdir` (or its results_directory)."""
+    check_setup(setup)
+    outdir = Path(outdir or setup.results_directory or "calibration_out")
+    setup = dataclasses.replace(setup, results_directory=outdir)
+    result = calibrate(setup.model_file, list(setup.trial_files), static=setup.static_file,
+                       static_time_range=setup.static_time_range, markers=setup.marker_set_file, height=setup.height,
+                       mass=setup.mass, rotate=setup.lab_axes, filter_hz=setup.filter_cutoff, options=setup.options,
+                       progress=progress)
+    inputs = [p for p in (setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files) if p]
+    summary_inputs = {"model_file": str(setup.model_file), "marker_set_file": str(setup.marker_set_file or ""),
+                      "trial_files": [str(t) for t in setup.trial_files], "static_file": str(setup.static_file or ""),
+                      "height_m": setup.height, "mass_kg": setup.mass, "lab_axes": setup.lab_axes,
+                      "filter_cutoff_hz": setup.filter_cutoff, "options": dataclasses.asdict(setup.options)}
+    written = write_calibration(result, outdir, inputs=summary_inputs, input_files=inputs, mass=setup.mass)
+    written.append(write_setup(setup, outdir / "setup_calibrate.xml", inputs=inputs))
+    return result, written

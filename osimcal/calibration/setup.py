@@ -1,0 +1,211 @@
+"""Calibration setup files, in the OpenSim style: an ``OpenSimDocument`` holding an
+``OsimcalCalibrationTool`` element with every option. Paths are relative to the setup file.
+`write_setup` writes the filled-in setup of a run (absolute paths) so it can be repeated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from ..atomic import atomic_write
+from ..errors import ConfigError, OsimParseError
+from ..model.parse import read_document
+from ..model.xmlutil import child, describe, elements, text_of
+from .calibrate import CalibrationOptions
+
+__all__ = ["CalibrationSetup", "read_setup", "write_setup", "template"]
+
+TOOL = "OsimcalCalibrationTool"
+
+
+@dataclass(frozen=True)
+class CalibrationSetup:
+    """Inputs of a calibration run: files, subject, preprocessing and the method's options."""
+
+    model_file: Path | None = None
+    marker_set_file: Path | None = None
+    trial_files: tuple = ()
+    static_file: Path | None = None
+    static_time_range: tuple | None = None
+    height: float | None = None  # m
+    mass: float | None = None  # kg
+    lab_axes: str | None = None  # 'zup', 'none' or 9 numbers
+    filter_cutoff: float | None = None  # Hz
+    results_directory: Path | None = None
+    options: CalibrationOptions = field(default_factory=CalibrationOptions)
+
+
+# (element, CalibrationOptions field, converter to text, converter from text, comment)
+_OPTION_FIELDS = [
+    ("frames", "frames", int, "Frames in each geometric stage (the paper: 30)."),
+    ("subset", "subset", str, "How the frames are chosen: random | even | diverse (k-means on joint angles)."),
+    ("seed", "seed", int, "Seed of every random choice (results are deterministic for a seed)."),
+    ("bootstrap", "bootstrap", int, "Bootstrap resamples for the uncertainty of each length and offset (0: none)."),
+    ("factor_bounds", "factor_bounds", "pair", "Bounds of each segment factor, relative to the uniformly scaled model."),
+    ("max_displacement", "max_displacement", float, "Largest displacement of an uncertain marker along each free axis (m)."),
+    ("regularisation", "regularisation", float, "Weight pulling marker offsets toward their generic positions (see docs)."),
+    ("tolerance", "tolerance", float, "Stop when the mean marker distance changes by less than this fraction."),
+    ("max_iterations", "max_iterations", int, "At most this many iterations."),
+    ("symmetric", "symmetric", "bool", "Left and right segments share one factor."),
+    ("follow_parent", "follow_parent", "bool", "Segments without markers of their own follow their parent's factor."),
+    ("static_frames", "static_frames", int, "Frames of the static trial used in each geometric stage."),
+    ("static_use", "static_use", str, "Frames of the geometric stage from: static | dynamic | both."),
+    ("tied_bodies", "tied", "names", "Bodies forced to follow their parent's factor."),
+]
+
+
+def _parse_value(kind, text: str, path, element):
+    try:
+        if kind == "pair":
+            lo, hi = (float(v) for v in text.split())
+            return (lo, hi)
+        if kind == "bool":
+            if text.lower() not in ("true", "false"):
+                raise ValueError
+            return text.lower() == "true"
+        if kind == "names":
+            return tuple(text.split())
+        return kind(text)
+    except ValueError:
+        raise OsimParseError(path, f"{describe(element)}: bad value '{text}'", element.sourceline) from None
+
+
+def _path(base: Path, text: str | None) -> Path | None:
+    if text is None or text in ("", "Unassigned"):
+        return None
+    p = Path(text)
+    return p if p.is_absolute() else (base / p)
+
+
+def read_setup(path) -> CalibrationSetup:
+    """Read a calibration setup file (paths relative to its folder)."""
+    path = Path(path)
+    root = read_document(path).getroot()
+    tool = root if root.tag == TOOL else child(root, TOOL)
+    if tool is None:
+        raise OsimParseError(path, f"no <{TOOL}> element: not an osimcal calibration setup", root.sourceline)
+    base = path.parent
+    values = {}
+    for tag, name, kind, _ in _OPTION_FIELDS:
+        el = child(tool, tag)
+        if el is not None and el.text and el.text.strip():
+            values[name] = _parse_value(kind, el.text.strip(), path, el)
+    uncertain = {}
+    for m in elements(child(child(tool, "UncertainMarkerSet"), "objects")):
+        axes = "".join((text_of(m, "free_axes", "x y z") or "").split()).lower()
+        uncertain[m.get("name")] = axes
+    if uncertain:
+        values["uncertain"] = uncertain
+    weights = {}
+    for task in elements(child(child(tool, "IKTaskSet"), "objects")):
+        if task.tag == "IKMarkerTask" and (text_of(task, "apply", "true") or "").lower() == "true":
+            weights[task.get("name")] = float(text_of(task, "weight", "1"))
+    if weights:
+        values["weights"] = weights
+    number = lambda tag: None if text_of(tool, tag) in (None, "-1") else float(text_of(tool, tag))  # noqa: E731
+    static_range = text_of(tool, "static_time_range")
+    try:
+        options = CalibrationOptions(**values)
+    except TypeError as exc:
+        raise OsimParseError(path, f"bad calibration option: {exc}") from None
+    return CalibrationSetup(
+        model_file=_path(base, text_of(tool, "model_file")),
+        marker_set_file=_path(base, text_of(tool, "marker_set_file")),
+        trial_files=tuple(_path(base, t) for t in (text_of(tool, "trial_files", "") or "").split()),
+        static_file=_path(base, text_of(tool, "static_file")),
+        static_time_range=tuple(float(v) for v in static_range.split()) if static_range else None,
+        height=number("height"),
+        mass=number("mass"),
+        lab_axes=text_of(tool, "lab_axes"),
+        filter_cutoff=number("filter_cutoff"),
+        results_directory=_path(base, text_of(tool, "results_directory")),
+        options=options,
+    )
+
+
+def _element(parent, tag, text, comment=None):
+    if comment:
+        parent.append(etree.Comment(f" {comment} "))
+    el = etree.SubElement(parent, tag)
+    el.text = "" if text is None else str(text)
+    return el
+
+
+def _text(kind, value) -> str:
+    if kind == "pair":
+        return f"{value[0]} {value[1]}"
+    if kind == "bool":
+        return "true" if value else "false"
+    if kind == "names":
+        return " ".join(value)
+    return str(value)
+
+
+def to_xml(setup: CalibrationSetup, name: str = "subject") -> bytes:
+    """The setup as an OpenSim-style XML document (commented)."""
+    doc = etree.Element("OpenSimDocument", Version="40600")
+    tool = etree.SubElement(doc, TOOL, name=name)
+    p = lambda v: "" if v is None else str(v)  # noqa: E731
+    _element(tool, "model_file", p(setup.model_file), "Generic OpenSim model (.osim) to calibrate.")
+    _element(tool, "marker_set_file", p(setup.marker_set_file), "Optional OpenSim MarkerSet .xml attached to the model first.")
+    _element(tool, "trial_files", " ".join(str(t) for t in setup.trial_files), "Motion trials (.trc or .c3d), separated by spaces.")
+    _element(tool, "static_file", p(setup.static_file), "Optional static trial.")
+    rng = setup.static_time_range
+    _element(tool, "static_time_range", "" if not rng else f"{rng[0]} {rng[1]}", "Time range of the static trial to use (s); empty: all.")
+    _element(tool, "height", p(setup.height) or "-1", "Subject height (m): sets the initial uniform scale (height / model height).")
+    _element(tool, "mass", p(setup.mass) or "-1", "Subject mass (kg); -1 keeps the model's masses.")
+    _element(tool, "lab_axes", p(setup.lab_axes) or "none", "Lab axes to OpenSim's Y-up frame: zup | none | 9 numbers (row-major).")
+    _element(tool, "filter_cutoff", p(setup.filter_cutoff) or "-1", "Low-pass cut-off of the markers (Hz, 4th-order zero-lag Butterworth); -1: no filter.")
+    for tag, fname, kind, comment in _OPTION_FIELDS:
+        _element(tool, tag, _text(kind, getattr(setup.options, fname)), comment)
+    tool.append(etree.Comment(" Uncertain markers and their free local axes; empty: every marker whose <fixed> is false, axes x y z. "))
+    us = etree.SubElement(tool, "UncertainMarkerSet")
+    objects = etree.SubElement(us, "objects")
+    for marker, axes in (setup.options.uncertain or {}).items():
+        m = etree.SubElement(objects, "UncertainMarker", name=marker)
+        etree.SubElement(m, "free_axes").text = " ".join(axes)
+    tool.append(etree.Comment(" Marker weights (IK and geometric stage); empty: weight 1 for every marker. "))
+    ts = etree.SubElement(tool, "IKTaskSet")
+    objects = etree.SubElement(ts, "objects")
+    for marker, weight in (setup.options.weights or {}).items():
+        t = etree.SubElement(objects, "IKMarkerTask", name=marker)
+        etree.SubElement(t, "apply").text = "true"
+        etree.SubElement(t, "weight").text = str(weight)
+    _element(tool, "results_directory", p(setup.results_directory), "Output folder.")
+    return etree.tostring(doc, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def write_setup(setup: CalibrationSetup, path, *, inputs=()) -> Path:
+    """Write the filled-in setup (absolute paths) atomically."""
+    absolute = dataclasses.replace(
+        setup,
+        model_file=None if setup.model_file is None else Path(setup.model_file).resolve(),
+        marker_set_file=None if setup.marker_set_file is None else Path(setup.marker_set_file).resolve(),
+        trial_files=tuple(Path(t).resolve() for t in setup.trial_files),
+        static_file=None if setup.static_file is None else Path(setup.static_file).resolve(),
+        results_directory=None if setup.results_directory is None else Path(setup.results_directory).resolve(),
+    )
+    with atomic_write(path, "wb", inputs=inputs) as handle:
+        handle.write(to_xml(absolute))
+    return Path(path)
+
+
+def template() -> str:
+    """A commented setup with the default options, for `osimcal calibrate --print-setup`."""
+    return to_xml(CalibrationSetup(model_file=Path("generic.osim"), trial_files=(Path("trial1.c3d"),), height=1.80, mass=75.0,
+                                   results_directory=Path("calibration_out"))).decode()
+
+
+def check_setup(setup: CalibrationSetup) -> None:
+    """Errors for a setup that cannot run (naming the missing piece)."""
+    if setup.model_file is None:
+        raise ConfigError("calibration needs a model (MODEL or <model_file>)")
+    if not setup.trial_files and setup.static_file is None:
+        raise ConfigError("calibration needs at least one trial (TRIAL... or <trial_files>) or a static trial")
+    for p in (setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files):
+        if p is not None and not Path(p).exists():
+            raise ConfigError(f"file not found: {p}")

@@ -1,0 +1,171 @@
+"""Stage 1 of the calibration: with the joint coordinates fixed, the segment factors and marker
+displacements that minimise the weighted squared marker distances over a set of frames.
+
+Marker positions are linear in the factors for fixed coordinates (`LinearGeometry`), and
+bilinear with the displacements, so the least-squares problem has an exact analytic Jacobian
+and converges in a few iterations of a bounded (projected) Levenberg-Marquardt.
+
+Regularisation: each displacement parameter adds ``sqrt(mu * sum of weights) * d`` to the
+residuals, with mu = `regularisation` (default 1e-5): a displacement of 10 mm costs what a
+0.03 mm error on every marker-frame of the stage costs. Among geometries the motion cannot tell
+apart (a segment's factor against moving all its markers outward; markers sliding along a
+hinge axis with the joint centre) it picks the one with the smallest marker offsets, so that
+lengths and offsets do not trade against each other, and those directions are reported as
+undetermined. It is small enough to leave determined offsets unbiased: on synthetic subjects
+(offsets up to 30 mm) a 100x stronger value biased segment lengths by up to 10 mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import LinearGeometry
+
+__all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_jacobian", "regularisation_weight"]
+
+
+@dataclass(frozen=True)
+class Stage1Problem:
+    """geometry : LinearGeometry of the frames; targets (F, M, 3) with NaN where missing;
+    weights (M,) marker weights (0 for untracked); k_base (B,) factors the parameters multiply;
+    T (B, P) tie matrix; displacements (D, 2); bounds of kappa and d; regularisation mu."""
+
+    geometry: LinearGeometry
+    targets: np.ndarray
+    weights: np.ndarray
+    k_base: np.ndarray
+    T: np.ndarray
+    displacements: np.ndarray
+    kappa_bounds: tuple
+    max_displacement: float
+    regularisation: float
+
+    @property
+    def n_factors(self) -> int:
+        return self.T.shape[1]
+
+    def factors(self, kappa) -> np.ndarray:
+        """Body factors k (B,) = k_base * (T kappa, or 1 for bodies no parameter drives)."""
+        driven = self.T.sum(axis=1) > 0
+        return self.k_base * np.where(driven, self.T @ kappa, 1.0)
+
+    def displacement_field(self, delta) -> np.ndarray:
+        d = np.zeros((self.targets.shape[1], 3))
+        if len(self.displacements):
+            d[self.displacements[:, 0], self.displacements[:, 1]] = delta
+        return d
+
+
+def _mask(problem: Stage1Problem):
+    present = ~np.isnan(problem.targets[..., 0]) & (problem.weights > 0)[None, :]
+    sw = np.sqrt(np.where(present, problem.weights[None, :], 0.0))
+    return present, sw
+
+
+def _residuals(theta, problem: Stage1Problem, present, sw):
+    P = problem.n_factors
+    k = problem.factors(theta[:P])
+    d = problem.displacement_field(theta[P:])
+    x = problem.geometry.positions(k, d)
+    diff = np.where(present[..., None], x - np.nan_to_num(problem.targets), 0.0)
+    r = (diff * sw[..., None]).ravel()
+    return np.concatenate([r, regularisation_weight(problem, sw) * theta[P:]])
+
+
+def marker_parameter_jacobian(theta, problem: Stage1Problem, present, sw) -> np.ndarray:
+    """Weighted d residual / d theta of the marker residuals, (F, M, 3, P + D)."""
+    g = problem.geometry
+    P = problem.n_factors
+    F, M = problem.targets.shape[:2]
+    d = problem.displacement_field(theta[P:])
+    k = problem.factors(theta[:P])
+    driven = problem.T.sum(axis=1) > 0
+    dk = problem.k_base[:, None] * problem.T * driven[:, None]  # d k_b / d kappa_p  (B, P)
+    Rd = np.einsum("fmij,mj->fmi", g.R, d)
+    J_k = np.einsum("fmib,bp->fmip", g.A, dk) + Rd[..., None] * dk[g.marker_bodies][None, :, None, :]
+    D = len(problem.displacements)
+    J_d = np.zeros((F, M, 3, D))
+    if D:
+        m, a = problem.displacements[:, 0], problem.displacements[:, 1]
+        J_d[:, m, :, np.arange(D)] = k[g.marker_bodies[m]][:, None, None] * g.R[:, m, :, a]  # (D, F, 3)
+    return np.concatenate([J_k, J_d], axis=3) * (sw * present)[..., None, None]
+
+
+def regularisation_weight(problem: Stage1Problem, sw) -> float:
+    """sqrt(mu * sum of the weights of the present marker-frames)."""
+    return float(np.sqrt(problem.regularisation * (sw**2).sum()))
+
+
+def _jacobian(theta, problem: Stage1Problem, present, sw):
+    J = marker_parameter_jacobian(theta, problem, present, sw)
+    P, D = problem.n_factors, len(problem.displacements)
+    reg = np.zeros((D, P + D))
+    reg[np.arange(D), P + np.arange(D)] = regularisation_weight(problem, sw)
+    return np.vstack([J.reshape(-1, P + D), reg])
+
+
+def _bounded_lm(problem, theta, lo, hi, present, sw, max_iterations=50):
+    """Projected Levenberg-Marquardt on the (small) parameter vector: the problem is nearly
+    linear, so a handful of iterations reach the minimum."""
+    r = _residuals(theta, problem, present, sw)
+    cost = r @ r
+    lam = 1e-6
+    for iteration in range(max_iterations):
+        J = _jacobian(theta, problem, present, sw)
+        g = J.T @ r
+        H = J.T @ J
+        hold = ((theta <= lo + 1e-15) & (g > 0)) | ((theta >= hi - 1e-15) & (g < 0))
+        while True:
+            A = H + lam * np.diag(np.diag(H) + 1e-12)
+            A[hold, :] = 0.0
+            A[:, hold] = 0.0
+            A[hold, hold] = 1.0
+            step = np.linalg.solve(A, np.where(hold, 0.0, -g))
+            trial = np.clip(theta + step, lo, hi)
+            r_new = _residuals(trial, problem, present, sw)
+            c_new = r_new @ r_new
+            if c_new <= cost or lam > 1e10:
+                break
+            lam *= 10.0
+        if c_new > cost:
+            break
+        moved = np.abs(trial - theta).max()
+        decrease = (cost - c_new) / max(cost, 1e-300)
+        theta, r, cost = trial, r_new, c_new
+        lam = max(lam / 10.0, 1e-12)
+        if moved < 1e-10 or decrease < 1e-12:
+            break
+    return theta, {"cost": float(cost), "iterations": iteration + 1}
+
+
+def solve_stage1(problem: Stage1Problem, theta0):
+    """Bounded least squares from theta0 = [kappa, delta]; returns (theta, info dict)."""
+    present, sw = _mask(problem)
+    P, D = problem.n_factors, len(problem.displacements)
+    lo = np.r_[np.full(P, problem.kappa_bounds[0]), np.full(D, -problem.max_displacement)]
+    hi = np.r_[np.full(P, problem.kappa_bounds[1]), np.full(D, problem.max_displacement)]
+    return _bounded_lm(problem, np.clip(np.asarray(theta0, dtype=float), lo, hi), lo, hi, present, sw)
+
+
+def undetermined(problem: Stage1Problem, theta, names, threshold: float = 1e-6) -> list[str]:
+    """Parameters that lie in near-singular directions of the stage-1 Jacobian (without the
+    regularisation): the motion does not determine them. Columns are scaled by their bound
+    ranges so factors and displacements compare."""
+    present, sw = _mask(problem)
+    J = _jacobian(theta, problem, present, sw)[: -len(problem.displacements) or None]
+    P = problem.n_factors
+    scale = np.r_[np.full(P, problem.kappa_bounds[1] - problem.kappa_bounds[0]),
+                  np.full(len(problem.displacements), 2 * problem.max_displacement)]
+    Js = J * scale
+    if Js.size == 0:
+        return []
+    _, s, Vt = np.linalg.svd(Js, full_matrices=False)
+    weak = s < threshold * s[0]
+    flagged = set()
+    for row in Vt[weak]:
+        flagged.update(np.flatnonzero(np.abs(row) > 0.3 * np.abs(row).max()).tolist())
+    # a parameter no residual depends on at all is undetermined too
+    flagged.update(np.flatnonzero(np.abs(Js).max(axis=0) < 1e-12 * max(1.0, np.abs(Js).max())).tolist())
+    return [names[i] for i in sorted(flagged)]
