@@ -259,9 +259,9 @@ def _cmd_scale(args) -> int:
 
     from .model import load_model
     from .model.write import write_model
-    from .scaling import model_height, run_scale_setup, uniform_scale
+    from .scaling import run_scale_setup, uniform_scale
     from .scaling.rules import check_mass
-    from .scaling.uniform import check_height
+    from .scaling.uniform import check_height, measure_height
 
     if args.setup:
         if args.model or args.height is not None:
@@ -274,7 +274,7 @@ def _cmd_scale(args) -> int:
     check_height(args.height)
     check_mass(args.mass)
     model = load_model(args.model, markers=args.markers)
-    measured, what = model_height(model, search_paths=args.geometry or ()) if args.model_height is None else (args.model_height, "")
+    measured, what = measure_height(model, search_paths=args.geometry or ()) if args.model_height is None else (args.model_height, "")
     reference = args.model_height if args.model_height is not None else measured
     scaled = uniform_scale(model, args.height, args.mass, model_height_m=reference)
     path = write_model(scaled, args.output, inputs=[p for p in (args.markers,) if p])

@@ -1,0 +1,178 @@
+"""Run an OpenSim ScaleTool setup: generic model -> scaled model -> marker-placed model, and files.
+
+`run_scale_setup` does what OpenSim 4.6's ScaleTool does (GenericModelMaker, ModelScaler,
+MarkerPlacer; see `measurements`, `rules`, `placement`), except that model markers missing from
+the static trial are kept. Everything is computed before anything is written, so bad input
+leaves no file behind. Outputs go where the setup names them (relative to the setup file), or
+into `output_dir` (same relative names); inputs are never overwritten.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+from ..atomic import atomic_write
+from ..errors import ConfigError
+from ..kinematics.motion import write_coordinates
+from ..mocap import read_markers
+from ..model.parse import load_model, model_from_tree, strip_private_attributes
+from ..model.write import write_model
+from ..model.xmlutil import child
+from .measurements import setup_factors
+from .paths import model_element
+from .placement import place_markers
+from .rules import scale_model
+from .setup import ScaleSetup, read_scale_setup
+
+__all__ = ["ScaleRun", "run_scale_setup", "write_scale_set", "write_marker_set"]
+
+
+@dataclass
+class ScaleRun:
+    """Result of a ScaleTool setup: factors {body: (3,)}, measurements, the generic, scaled and
+    marker-placed models, the placement (static pose, marker errors) and the files written."""
+
+    setup: ScaleSetup
+    factors: dict
+    measurements: list
+    generic: object
+    scaled: object
+    placement: object = None
+    written: list = field(default_factory=list)
+
+    @property
+    def model(self):
+        """The final model: marker-placed when the MarkerPlacer ran, else scaled."""
+        return self.placement.model if self.placement is not None else self.scaled
+
+    def summary(self) -> str:
+        lines = [f"scale setup {self.setup.path.name}: model '{self.generic.name}'"]
+        for r in self.measurements:
+            lines.append(f"  measurement {r.name}: factor {r.factor:.6f} ("
+                         + "; ".join(f"{a}-{b}: model {1000 * m:.1f} mm, trial {1000 * e:.1f} mm" for a, b, m, e in r.pairs) + ")")
+        lines.append("  factors (x y z):")
+        lines += [f"    {name:<16s} {s[0]:.6f} {s[1]:.6f} {s[2]:.6f}" for name, s in self.factors.items()]
+        if self.placement is not None:
+            worst, name = self.placement.max_error
+            lines.append(f"  static pose: {len(self.placement.marker_names)} markers, RMS {1000 * self.placement.rms:.2f} mm, "
+                         f"max {1000 * worst:.2f} mm ({name}); {len(self.placement.moved)} markers moved")
+        lines += [f"  wrote {p}" for p in self.written]
+        return "\n".join(lines)
+
+
+def _xml_bytes(root) -> bytes:
+    return etree.tostring(etree.ElementTree(root), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def write_scale_set(path, factors: dict, *, inputs=()) -> Path:
+    """An OpenSim ScaleSet file: one applied Scale (x y z) per body."""
+    root = etree.Element("OpenSimDocument", Version="40000")
+    objects = etree.SubElement(etree.SubElement(root, "ScaleSet", name="scaleset"), "objects")
+    for name, s in factors.items():
+        scale = etree.SubElement(objects, "Scale")
+        etree.SubElement(scale, "scales").text = " ".join(repr(float(v)) for v in s)
+        etree.SubElement(scale, "segment").text = name
+        etree.SubElement(scale, "apply").text = "true"
+    with atomic_write(path, "wb", inputs=inputs) as handle:
+        handle.write(_xml_bytes(root))
+    return Path(path)
+
+
+def write_marker_set(path, model, *, inputs=()) -> Path:
+    """The model's MarkerSet as an OpenSim marker-set file."""
+    tree = copy.deepcopy(model.document)
+    strip_private_attributes(tree)
+    markers = child(model_element(tree), "MarkerSet")
+    root = etree.Element("OpenSimDocument", Version=str(model.version))
+    root.append(markers if markers is not None else etree.Element("MarkerSet", name="markerset"))
+    with atomic_write(path, "wb", inputs=inputs) as handle:
+        handle.write(_xml_bytes(root))
+    return Path(path)
+
+
+def _destination(setup: ScaleSetup, path, output_dir):
+    if path is None or output_dir is None:
+        return path
+    try:
+        relative = Path(path).relative_to(setup.path.parent)
+    except ValueError:
+        relative = Path(Path(path).name)
+    return Path(output_dir) / relative
+
+
+def _generic(setup: ScaleSetup):
+    if setup.model_file is None:
+        raise ConfigError(f"{setup.path}: the GenericModelMaker names no <model_file>")
+    model = load_model(setup.model_file, markers=setup.marker_set_file)
+    if setup.name:  # OpenSim names the subject's model after the ScaleTool
+        tree = copy.deepcopy(model.document)
+        model_element(tree).set("name", setup.name)
+        model = model_from_tree(tree, model.path)
+    if model.length_units.strip().lower() not in ("meters", "meter", "m"):
+        raise ConfigError(f"{setup.model_file}: length_units '{model.length_units}' are not supported (metres only)")
+    return model
+
+
+def run_scale_setup(setup, *, output_dir=None, set_defaults: bool = False, write: bool = True) -> ScaleRun:
+    """Run an OpenSim ScaleTool setup (a path or a `ScaleSetup`).
+
+    Parameters
+    ----------
+    output_dir : write the outputs here (relative names kept) instead of beside the setup.
+    set_defaults : write the static pose as the placed model's coordinate default values.
+    write : False computes everything and writes nothing.
+
+    Returns a `ScaleRun`. Raises ConfigError / OsimParseError / MocapFormatError before any file
+    is written when an input is wrong.
+    """
+    if not isinstance(setup, ScaleSetup):
+        setup = read_scale_setup(setup)
+    generic = _generic(setup)
+    factors = {b.name: np.ones(3) for b in generic.bodies}
+    results, scaled = [], generic
+    if setup.scaler_apply:
+        trial = read_markers(setup.scaler_marker_file) if setup.scaler_marker_file is not None else None
+        factors, results = setup_factors(generic, setup, trial)
+        scaled = scale_model(generic, factors, mass=setup.mass, preserve_mass_distribution=setup.preserve_mass_distribution)
+    placement = None
+    if setup.placer_apply:
+        if setup.placer_marker_file is None:
+            raise ConfigError(f"{setup.path}: the MarkerPlacer is applied but names no <marker_file>")
+        static = read_markers(setup.placer_marker_file)
+        placement = place_markers(scaled, static, setup.tasks, setup.placer_time_range, coordinate_file=setup.coordinate_file,
+                                  max_marker_movement=setup.max_marker_movement, set_defaults=set_defaults)
+    run = ScaleRun(setup, factors, results, generic, scaled, placement)
+    if write:
+        _write_outputs(run, output_dir)
+    return run
+
+
+def _write_outputs(run: ScaleRun, output_dir) -> None:
+    setup = run.setup
+    inputs = setup.input_files
+    dest = lambda p: _destination(setup, p, output_dir)  # noqa: E731
+    targets = [p for p in (dest(setup.output_model_file) if setup.scaler_apply else None,
+                           dest(setup.output_scale_file) if setup.scaler_apply else None,
+                           *(dest(p) for p in (setup.output_motion_file, setup.placed_model_file, setup.output_marker_file)
+                             if run.placement is not None)) if p is not None]
+    if len({Path(p).resolve() for p in targets}) != len(targets):
+        raise ConfigError(f"{setup.path}: two outputs have the same file name: {', '.join(str(p) for p in targets)}")
+    if setup.scaler_apply:
+        if setup.output_model_file is not None:
+            run.written.append(write_model(run.scaled, dest(setup.output_model_file), inputs=inputs))
+        if setup.output_scale_file is not None:
+            run.written.append(write_scale_set(dest(setup.output_scale_file), run.factors, inputs=inputs))
+    if run.placement is not None:
+        p = run.placement
+        if setup.output_motion_file is not None:
+            write_coordinates(dest(setup.output_motion_file), p.model, np.array([p.time]), p.q[None], inputs=inputs, name="static pose")
+            run.written.append(dest(setup.output_motion_file))
+        if setup.placed_model_file is not None:
+            run.written.append(write_model(p.model, dest(setup.placed_model_file), inputs=inputs))
+        if setup.output_marker_file is not None:
+            run.written.append(write_marker_set(dest(setup.output_marker_file), p.model, inputs=inputs))

@@ -1,0 +1,89 @@
+"""Uniform scaling to a subject's height: one factor = subject height / model height.
+
+The model height is a measure taken from the model itself, in its default pose: the extent along
+"up" (minus gravity) of everything that has a position on the bodies, i.e. the vertices of the
+bodies' meshes (each scaled by its ``scale_factors``) together with the model markers and the
+body origins. With all meshes found (model folder, its ``Geometry/``, then `search_paths`) this
+is the standing height from the sole of the foot to the top of the skull (gait2392: 1.685 m;
+from its 39 scale-set markers and body origins alone: 1.674 m). When meshes are missing the markers and body origins are used and a warning says so:
+markers usually sit a few centimetres inside that envelope (heel and head markers), so give
+``model_height=`` if no mesh is available.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..errors import ConfigError, OsimcalWarning
+from ..kinematics.forward import kinematic_state
+from .rules import check_mass, positive, scale_model
+
+__all__ = ["model_height", "measure_height", "uniform_scale", "check_height"]
+
+
+def _up(model) -> np.ndarray:
+    g = np.array([0.0, -9.80665, 0.0]) if model.gravity is None else np.asarray(model.gravity, dtype=float)
+    n = np.linalg.norm(g)
+    return np.array([0.0, 1.0, 0.0]) if n == 0 else -g / n
+
+
+def model_height(model, *, search_paths=(), meshes: bool = True) -> float:
+    """The model's height in m: the default-pose extent along -gravity of the body meshes'
+    vertices, the markers and the body origins (see module docstring)."""
+    return measure_height(model, search_paths=search_paths, meshes=meshes)[0]
+
+
+def measure_height(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str]:
+    """(`model_height`, a note saying what it was measured from)."""
+    from ..mesh.lookup import find_mesh
+    from ..mesh.vtp import read_vtp_arrays
+
+    state = kinematic_state(model, model.default_q[None])
+    up = _up(model)
+    heights = [state.p[0, :-1] @ up]
+    if model.markers:
+        heights.append(model.marker_positions(model.default_q[None])[0] @ up)
+    used, missing = 0, []
+    if meshes:
+        for b, body in enumerate(model.bodies):
+            for mesh in body.meshes:
+                path = find_mesh(mesh.mesh_file, model.path, search_paths) if mesh.mesh_file else None
+                if path is None or path.suffix.lower() != ".vtp":
+                    missing.append(mesh.mesh_file)
+                    continue
+                local = read_vtp_arrays(path)["points"] * mesh.scale_factors
+                in_body = local @ mesh.X_B_F[:3, :3].T + mesh.X_B_F[:3, 3]
+                heights.append((in_body @ state.R[0, b].T + state.p[0, b]) @ up)
+                used += 1
+    h = np.concatenate(heights)
+    what = f"{used} body meshes, {len(model.markers)} markers and {len(model.bodies)} body origins"
+    if missing:
+        shown = ", ".join(missing[:6]) + (", ..." if len(missing) > 6 else "")
+        warnings.warn(f"model '{model.name}': height measured without {len(missing)} mesh(es) not found ({shown}); "
+                      "it may be underestimated: pass model_height= or mesh search paths", OsimcalWarning, stacklevel=4)
+    return float(h.max() - h.min()), what
+
+
+def check_height(height) -> float:
+    """The subject height in m; ConfigError unless finite, > 0 and plausible (<= 3 m)."""
+    h = positive(height, "subject height", "m")
+    if h > 3.0:
+        raise ConfigError(f"subject height {h:g} m is not plausible: give it in metres (e.g. 1.80), not mm or cm")
+    return h
+
+
+def uniform_scale(model, height: float, mass=None, *, model_height_m: float | None = None, search_paths=()):
+    """`model` scaled by one factor, subject height / model height (both in m), on every body.
+
+    mass : subject mass in kg (every body mass and inertia x mass / total), or None.
+    model_height_m : the model's height if known (otherwise measured, see `model_height`).
+    Returns the new Model (OpenSim's rules, `osimcal.scaling.rules.scale_model`).
+    """
+    h = check_height(height)
+    check_mass(mass)
+    ref = model_height(model, search_paths=search_paths) if model_height_m is None else model_height_m
+    ref = positive(ref, f"model '{model.name}' height", "m")
+    factor = h / ref
+    return scale_model(model, {b.name: factor for b in model.bodies}, mass=mass)

@@ -1,0 +1,77 @@
+"""uniform_scale and the model height it divides by."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from osimcal.errors import ConfigError
+from osimcal.model import load_model
+from osimcal.model.write import write_model
+from osimcal.scaling import model_height, run_scale_setup, scale_model, uniform_scale
+from osimcal.scaling.uniform import measure_height
+from tests.scaling.helpers import compare
+
+
+@pytest.fixture
+def gait(shared):
+    return load_model(shared("gait2392", "gait2392_simbody.osim"), markers=shared("gait2392", "gait2392_Scale_MarkerSet.xml"))
+
+
+def test_model_height_from_meshes_and_markers(gait, shared):
+    height, what = measure_height(gait, search_paths=[shared("Geometry")])
+    assert height == pytest.approx(1.6845, abs=5e-4) and what.startswith("19 body meshes")
+    # from the head marker to the heel / toe markers: a little less
+    markers_only = model_height(gait, meshes=False)
+    assert markers_only == pytest.approx(1.6744, abs=5e-4) and markers_only < height
+    with pytest.warns(Warning, match="mesh"):
+        assert model_height(gait) == pytest.approx(markers_only)  # meshes not found next to the model
+
+
+def test_uniform_scale_is_one_factor_on_every_body(gait, shared, tmp_path):
+    height = model_height(gait, search_paths=[shared("Geometry")])
+    scaled = uniform_scale(gait, 1.80, 75.0, search_paths=[shared("Geometry")])
+    factor = 1.80 / height
+    expected = scale_model(gait, {b.name: factor for b in gait.bodies}, mass=75.0)
+    assert max(compare(scaled, expected).values()) == 0.0
+    assert sum(b.mass for b in scaled.bodies) == pytest.approx(75.0, rel=1e-12)
+    assert model_height(scaled, search_paths=[shared("Geometry")]) == pytest.approx(1.80, rel=1e-12)
+    # the mass distribution is kept: every body mass x the same factor
+    ratios = [a.mass / b.mass for a, b in zip(scaled.bodies, gait.bodies)]
+    assert np.ptp(ratios) < 1e-12
+    write_model(scaled, tmp_path / "scaled.osim")
+
+
+def test_uniform_scale_loads_in_opensim(osim, shared, tmp_path):
+    model = load_model(shared("arm26", "arm26.osim"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        path = write_model(uniform_scale(model, 1.7, model_height_m=1.6), tmp_path / "arm.osim")
+    osim.Model(str(path)).initSystem()
+
+
+@pytest.mark.parametrize("height", [0.0, -1.7, float("nan"), 1800.0, "tall"])
+def test_bad_heights(gait, height):
+    with pytest.raises(ConfigError, match="height"):
+        uniform_scale(gait, height, model_height_m=1.7)
+
+
+def test_bad_mass_and_model_height(gait):
+    with pytest.raises(ConfigError, match="mass"):
+        uniform_scale(gait, 1.8, 0.0, model_height_m=1.7)
+    with pytest.raises(ConfigError, match="height"):
+        uniform_scale(gait, 1.8, model_height_m=-1.0)
+
+
+def test_setup_outputs_go_beside_the_setup_by_default(tmp_path, shared):
+    for name in ("gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml", "subject01_static.trc", "subject01_Setup_Scale.xml"):
+        (tmp_path / name).write_bytes(shared("gait2392", name).read_bytes())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = run_scale_setup(tmp_path / "subject01_Setup_Scale.xml")
+    assert {p.name for p in run.written} == {"subject01_scaledOnly.osim", "subject01_scaleSet_applied.xml",
+                                             "subject01_static_output.mot", "subject01_simbody.osim"}
+    assert all(p.parent == tmp_path for p in run.written)
+    assert (tmp_path / "gait2392_simbody.osim").read_bytes() == shared("gait2392", "gait2392_simbody.osim").read_bytes()
