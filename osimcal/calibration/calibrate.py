@@ -48,6 +48,7 @@ class CalibrationOptions:
     static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
     tied: tuple = ()  # body names forced to follow their parent
     joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
+    polish_frames: int = 200  # after convergence, one last stage on this many evenly spaced frames (0: none)
 
 
 @dataclass
@@ -180,7 +181,8 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     for g in range(1, options.max_iterations + 1):
         problem = stage_problem(chosen)
         initial = {name: np.array(r.q) for name, r in ik.items()}
-        if options.joint:
+        if options.joint and g > 1:
+            # (the first stage starts far away, where the fixed-pose stage is better behaved)
             q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in chosen])
             theta, q_sub, _ = solve_joint(problem, theta, model, q_sub, free=free, lower=lower, upper=upper)
             for row, (t, f) in enumerate(chosen):
@@ -200,13 +202,36 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             break
     if not converged:
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
+    if options.polish_frames > 0 and options.joint:
+        # One last geometric stage over many frames (evenly spread over every pool), then IK:
+        # the random subset only speeds the iterations up; the final geometry uses more data.
+        pairs = []
+        for t_i, name, frames, count in pools:
+            share = max(count, int(round(options.polish_frames * frames.size / max(1, sum(p[2].size for p in pools)))))
+            pick = choose_frames(np.column_stack([np.full(frames.size, t_i), frames]), share, "even", options.seed)
+            pairs.append(np.column_stack([np.full(pick.size, t_i), frames[pick]]))
+        pairs = np.concatenate(pairs)
+        q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
+        theta, q_sub, _ = solve_joint(stage_problem(pairs), theta, model, q_sub, free=free, lower=lower, upper=upper,
+                                      max_iterations=40)
+        initial = {name: np.array(r.q) for name, r in ik.items()}
+        for row, (t, f) in enumerate(pairs):
+            initial[trial_names[t]][f] = q_sub[row]
+        k, d = geometry_of(theta)
+        current = scaled_model(model, k, d)
+        ik = _run_ik(current, trials, weights, initial=initial)
+        error = _mean_error(ik.values())
+        history.append({"iteration": "polish", "mean_error_m": error, "criterion": None, "factors": k.tolist(),
+                        "frames": int(pairs.shape[0])})
+        say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * error:.2f} mm")
 
     final_problem = stage_problem(chosen)
     labels = [f"factor:{n}" for n in params.factor_names()] + [f"offset:{n}" for n in params.displacement_names()]
     weak = undetermined(final_problem, theta, labels)
     if weak:
         notes.append("not determined by the motion (near-singular directions of the geometric stage): " + ", ".join(weak))
-    uncertainty = _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of) if options.bootstrap else {}
+    uncertainty = (_bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper)
+                   if options.bootstrap else {})
     for n in notes:
         warnings.warn(n, OsimcalWarning, stacklevel=2)
     frames_used = [(trial_names[t], int(f), float(trials[trial_names[t]].times[f])) for t, f in chosen]
@@ -224,9 +249,10 @@ def _targets(trial, names, frame) -> np.ndarray:
     return out
 
 
-def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of) -> dict:
-    """Stage 1 repeated on B resamples (with replacement) of each pool's frames, at the
-    converged coordinates: spread and 95 % interval of every factor, offset and length."""
+def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper) -> dict:
+    """Stage 1 repeated on B resamples (with replacement) of each pool's frames, started at the
+    converged coordinates (refined with the geometry when `options.joint`): spread and 95 %
+    interval of every factor, offset and length."""
     rng = np.random.default_rng(options.seed + 7919)
     samples, lengths = [], []
     for _ in range(options.bootstrap):
@@ -239,7 +265,10 @@ def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options
         targets = np.concatenate([_targets(trials[trial_names[t]], model.marker_names, f) for t, f in pairs])
         problem = Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
                                 options.factor_bounds, options.max_displacement, options.regularisation)
-        th, _ = solve_stage1(problem, theta)
+        if options.joint:
+            th, _, _ = solve_joint(problem, theta, model, q, free=free, lower=lower, upper=upper)
+        else:
+            th, _ = solve_stage1(problem, theta)
         samples.append(th)
         lengths.append(list(segment_lengths(model, geometry_of(th)[0]).values()))
     samples, lengths = np.array(samples), np.array(lengths)

@@ -42,7 +42,7 @@ def _state(problem, model, theta, u, ind, base):
     return prob, q, k, d, r, present, sw, mu, cost
 
 
-def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper, max_iterations: int = 40):
+def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper, max_iterations: int = 15):
     """Joint least squares over theta = [kappa, delta] and the frames' free coordinates.
 
     Parameters
@@ -74,22 +74,26 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         _, J_q = scaled_model(model, k, d).marker_jacobian(q)
         J_q = (J_q[..., cols] * (sw * present)[..., None, None]).reshape(F, -1, n_q)  # (F, 3M, n_q)
         rf = r.reshape(F, -1)
-        H_tt = np.einsum("fri,frj->ij", J_t, J_t)
+        J_t2 = J_t.reshape(-1, n_t)
+        H_tt = J_t2.T @ J_t2
         H_tt[P:, P:] += mu**2 * np.eye(D)
-        g_t = np.einsum("fri,fr->i", J_t, rf)
+        g_t = J_t2.T @ rf.reshape(-1)
         g_t[P:] += mu**2 * theta[P:]
-        H_qq = np.einsum("fri,frj->fij", J_q, J_q)
-        H_qt = np.einsum("fri,frj->fij", J_q, J_t)
-        g_q = np.einsum("fri,fr->fi", J_q, rf)
+        J_qT = np.swapaxes(J_q, 1, 2)
+        H_qq = J_qT @ J_q  # (F, n_q, n_q)
+        H_qt = J_qT @ J_t  # (F, n_q, n_t)
+        g_q = (J_qT @ rf[..., None])[..., 0]
+        rhs = np.concatenate([H_qt, g_q[..., None]], axis=2)
+        diag_qq = np.einsum("fii->fi", H_qq)
         while True:
-            A_qq = H_qq + lam * (np.einsum("fii->fi", H_qq)[:, :, None] * np.eye(n_q) + 1e-9 * np.eye(n_q))
-            inv_qt = np.linalg.solve(A_qq, np.concatenate([H_qt, g_q[..., None]], axis=2))
-            S = H_tt + lam * np.diag(np.diag(H_tt) + 1e-12) - np.einsum("fqi,fqj->ij", H_qt, inv_qt[..., :n_t])
-            b = -g_t + np.einsum("fqi,fq->i", H_qt, inv_qt[..., n_t])
+            A_qq = H_qq + (lam * diag_qq + 1e-9)[:, :, None] * np.eye(n_q)
+            inv_qt = np.linalg.solve(A_qq, rhs)  # (F, n_q, n_t + 1)
+            S = H_tt + lam * np.diag(np.diag(H_tt) + 1e-12) - H_qt.reshape(-1, n_t).T @ inv_qt[..., :n_t].reshape(-1, n_t)
+            b = -g_t + H_qt.reshape(-1, n_t).T @ inv_qt[..., n_t].reshape(-1)
             hold = ((theta <= lo_t + 1e-15) & (b < 0)) | ((theta >= hi_t - 1e-15) & (b > 0))
             S_h = np.where(hold[:, None] | hold[None, :], 0.0, S) + np.diag(hold.astype(float))
             step_t = np.linalg.solve(S_h, np.where(hold, 0.0, b))
-            step_q = -(inv_qt[..., n_t] + np.einsum("fqi,i->fq", inv_qt[..., :n_t], step_t))
+            step_q = -(inv_qt[..., n_t] + inv_qt[..., :n_t] @ step_t)
             theta_new = np.clip(theta + step_t, lo_t, hi_t)
             u_new = u.copy()
             u_new[:, cols] = np.clip(u[:, cols] + step_q, lo_q, hi_q)
@@ -103,7 +107,7 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         decrease = (cost - state[-1]) / max(cost, 1e-300)
         theta, u = theta_new, u_new
         prob, q, k, d, r, present, sw, mu, cost = state
-        lam = max(lam / 10.0, 1e-12)
-        if moved < 1e-9 or decrease < 1e-12:
+        lam = max(lam / 10.0, 1e-4)  # a floor keeps steps short along nearly free directions
+        if moved < 1e-6 or decrease < 1e-5:
             break
     return theta, q, {"cost": cost, "iterations": iteration}

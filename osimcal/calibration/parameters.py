@@ -105,10 +105,10 @@ def build_parameters(model, tracked: list[int], *, uncertain=None, follow_parent
             owner[b] = owner[parent] if parent != GROUND else -1
             continue
         needs_own = b in tracked_bodies or not follow_parent
-        if model.bodies[b].name in tied and parent == GROUND:
-            owner[b] = -1  # a tied root keeps the uniform factor
-        elif model.bodies[b].name in tied or (not needs_own and parent != GROUND):
-            owner[b] = owner[parent] if parent != GROUND and owner[parent] >= 0 else b
+        if model.bodies[b].name in tied:
+            owner[b] = owner[parent] if parent != GROUND else -1  # a tied root keeps the uniform factor
+        elif not needs_own and parent != GROUND:
+            owner[b] = owner[parent] if owner[parent] >= 0 else b
         else:
             owner[b] = b
     if symmetric:

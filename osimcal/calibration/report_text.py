@@ -12,7 +12,8 @@ def format_result(result, truth_lengths: dict | None = None) -> str:
     lines = ["calibration:"]
     for h in result.history:
         change = "" if h["criterion"] is None else f"  (change {100 * h['criterion']:.1f} %)"
-        lines.append(f"  iteration {h['iteration']}: mean marker distance {1000 * h['mean_error_m']:.2f} mm{change}")
+        label = f"iteration {h['iteration']}" if h["iteration"] != "polish" else f"polish ({h['frames']} frames)"
+        lines.append(f"  {label}: mean marker distance {1000 * h['mean_error_m']:.2f} mm{change}")
     lines.append("  converged (change < tolerance)" if result.converged else "  not converged")
     for name, r in result.ik.items():
         ok = ~r.failed

@@ -1,0 +1,89 @@
+"""Segment factors and marker offsets acting on the kinematics: the linear decomposition, the
+analytic stage-1 Jacobians, and the written model against OpenSim."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from osimcal.calibration.geometry import linear_geometry, scaled_model, segment_lengths
+from osimcal.calibration.parameters import build_parameters, mirror_name
+from osimcal.calibration.stage1 import Stage1Problem, _jacobian, _mask, _residuals
+from osimcal.model import load_model
+from tests.builders import random_poses
+
+MODELS = [
+    ("gait2392", "gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml"),
+    ("leg39", "leg39.osim", None),
+    ("arm26", "arm26.osim", None),
+]
+
+
+def _load(shared, case, name, markers):
+    return load_model(shared(case, name), markers=shared(case, markers) if markers else None)
+
+
+@pytest.mark.parametrize("case,name,markers", MODELS)
+def test_linear_geometry_reproduces_scaled_kinematics(shared, case, name, markers):
+    model = _load(shared, case, name, markers)
+    q = random_poses(model, 6, seed=2)
+    rng = np.random.default_rng(0)
+    k = rng.uniform(0.85, 1.15, len(model.bodies))
+    d = rng.normal(0, 0.02, (len(model.markers), 3))
+    expected = scaled_model(model, k, d).marker_positions(q)
+    np.testing.assert_allclose(linear_geometry(model, q).positions(k, d), expected, atol=1e-12)
+    # and the factors really change the kinematics
+    assert np.abs(expected - model.marker_positions(q)).max() > 1e-3
+
+
+def _problem(model, q, targets, params):
+    return Stage1Problem(linear_geometry(model, q), targets, np.ones(len(model.markers)), np.full(len(model.bodies), 1.05),
+                         params.tie_matrix(), params.displacements, (0.8, 1.2), 0.05, 1e-3)
+
+
+@pytest.mark.parametrize("case,name,markers", MODELS)
+def test_stage1_jacobian_matches_finite_differences(shared, case, name, markers):
+    model = _load(shared, case, name, markers)
+    q = random_poses(model, 4, seed=3)
+    params = build_parameters(model, list(range(len(model.markers))), uncertain={m: "xyz" for m in model.marker_names}, symmetric=True)
+    targets = model.marker_positions(q) + 0.01
+    targets[1, 0] = np.nan
+    problem = _problem(model, q, targets, params)
+    rng = np.random.default_rng(4)
+    theta = np.r_[rng.uniform(0.9, 1.1, params.n_factors), rng.normal(0, 0.01, len(params.displacements))]
+    present, sw = _mask(problem)
+    J = _jacobian(theta, problem, present, sw)
+    h = 1e-7
+    for j in range(theta.size):
+        e = np.zeros_like(theta)
+        e[j] = h
+        fd = (_residuals(theta + e, problem, present, sw) - _residuals(theta - e, problem, present, sw)) / (2 * h)
+        np.testing.assert_allclose(J[:, j], fd, atol=1e-7)
+
+
+def test_parameters_ties(shared):
+    model = _load(shared, "gait2392", "gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml")
+    tracked = list(range(len(model.markers)))
+    params = build_parameters(model, tracked)
+    names = params.factor_names()
+    # talus has no markers: it follows the tibia; toes likewise follow the calcaneus
+    assert "tibia_r+talus_r" in names and "calcn_r+toes_r" in names
+    assert len(params.displacements) == 3 * len(model.markers)  # every marker has fixed=false
+    sym = build_parameters(model, tracked, symmetric=True)
+    assert sym.n_factors == 5  # pelvis, torso, and the femur, tibia+talus, calcn+toes pairs
+    assert any("femur_r" in n and "femur_l" in n for n in sym.factor_names())
+    assert mirror_name("femur_r") == "femur_l" and mirror_name("r_humerus") == "l_humerus" and mirror_name("pelvis") is None
+    only = build_parameters(model, tracked, uncertain={"R.ASIS": "xz"})
+    assert [params.marker_names[m] + "xyz"[a] for m, a in only.displacements] == ["R.ASISx", "R.ASISz"]
+
+
+def test_segment_lengths_scale_with_factors(shared):
+    model = _load(shared, "gait2392", "gait2392_simbody.osim", None)
+    base = segment_lengths(model)
+    k = np.full(len(model.bodies), 1.1)
+    scaled = segment_lengths(model, k)
+    assert set(base) == set(scaled) and len(base) == 11
+    for key in base:
+        assert scaled[key] == pytest.approx(1.1 * base[key])
+    # femur length: hip to knee centre at the default knee angle, about 40 cm in gait2392
+    assert base["femur_r->tibia_r"] == pytest.approx(0.3958, abs=2e-3)
