@@ -44,7 +44,9 @@ N_THROWS = 4
 RATE = 100.0  # Hz
 DURATION = 3.0  # s (300 frames)
 FACTOR_DEVIATION = (0.02, 0.08)  # |k - 1|, random sign: factors in 0.92-0.98 or 1.02-1.08
-UNIDENTIFIABLE = ("talus_r", "talus_l", "ulna_r", "ulna_l")  # no markers, tiny child offsets: k = 1
+# Segments without markers and with only a short child offset: the data cannot identify their own
+# factor, so (as osimcal's calibration ties them by default) they share their parent's.
+FOLLOW_PARENT = {"talus_r": "tibia_r", "talus_l": "tibia_l", "ulna_r": "humerus_r", "ulna_l": "humerus_l"}
 MARKER_OFFSET = (0.010, 0.025)  # |d| per free axis (m, generic scale), random sign
 SKIN_NOISE_RMS = 0.003  # m per axis, smooth (skin-motion artefact)
 SKIN_NOISE_CUTOFF = 2.0  # Hz, low-pass of the skin noise (correlated over ~0.2 s)
@@ -107,10 +109,9 @@ FLOOR_CONTACT_LOWPASS = 3.0  # Hz: the pelvis height follows the lower foot's so
 def draw_truth(rng, body_names, free_axes: dict) -> tuple[dict, dict]:
     factors = {}
     for name in body_names:
-        if name in UNIDENTIFIABLE:
-            factors[name] = 1.0
-        else:
-            factors[name] = 1.0 + rng.choice((-1.0, 1.0)) * rng.uniform(*FACTOR_DEVIATION)
+        factors[name] = 1.0 + rng.choice((-1.0, 1.0)) * rng.uniform(*FACTOR_DEVIATION)
+    for name, parent in FOLLOW_PARENT.items():
+        factors[name] = factors[parent]
     offsets = {}
     for marker, axes in free_axes.items():
         d = np.zeros(3)

@@ -121,12 +121,16 @@ def _cmd_calibrate(args) -> int:
     if args.print_setup:
         print(template())
         return 0
+    default_job = args.setup is None and args.model is None
     if args.setup:
         setup = read_setup(args.setup)
-    elif args.model is None:
+    elif default_job:
         from .calibration.default_job import default_setup
 
         setup = default_setup()
+        print(f"osimcal calibrate: no model given, running the default job: {setup.model_file.name} on "
+              f"{len(setup.trial_files)} synthetic throws (models/sample), height {setup.height:.3f} m, Z-up lab, "
+              f"{setup.filter_cutoff:g} Hz filter")
     else:
         setup = CalibrationSetup(model_file=Path(args.model), trial_files=tuple(Path(t) for t in args.trials))
     options = setup.options
@@ -155,7 +159,12 @@ def _cmd_calibrate(args) -> int:
 
     say = None if args.quiet else (lambda message: print(message, file=sys.stderr, flush=True))
     result, written = run_setup(setup, progress=say)
-    print_result(result, setup)
+    truth = None
+    if default_job:
+        from .calibration.default_job import truth_lengths
+
+        truth = truth_lengths(result.generic)
+    print_result(result, setup, truth)
     print(f"outputs in {Path(setup.results_directory or 'calibration_out').resolve()}:")
     for path in written:
         print(f"  {Path(path).name}")

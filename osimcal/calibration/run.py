@@ -20,8 +20,13 @@ def trial_name(path) -> str:
     return Path(path).stem
 
 
-def _prepare(path, *, rotate, filter_hz, time_range=None):
-    trial = read_markers(path, rotate=None if rotate in (None, "none") else rotate)
+def _prepare(source, *, rotate, filter_hz, time_range=None):
+    """A trial read from a path (rotated lab -> model) or given in memory (taken as is), cut to
+    its time range and low-passed."""
+    if isinstance(source, (str, Path)):
+        trial = read_markers(source, rotate=None if rotate in (None, "none") else rotate)
+    else:
+        trial = source
     if time_range is not None:
         trial = trial.between(*time_range)
     if filter_hz:
@@ -52,8 +57,10 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     static : optional static trial (path or MarkerTrajectories).
     markers : MarkerSet .xml to attach when `model` is a path.
     height, mass : subject height (m) for the initial uniform scale, and mass (kg, for writing).
-    rotate : lab-to-model axes ('zup', 'none', 9 numbers); filter_hz : marker low-pass cut-off.
-    options : `CalibrationOptions`.
+    rotate : lab-to-model axes ('zup', 'none', 9 numbers) of trials given as paths;
+    filter_hz : marker low-pass cut-off (Hz), applied to every trial.
+    options : `CalibrationOptions`. When it names no uncertain markers and the model has a
+        ``<model>_free_axes.json`` beside it, the markers and free axes declared there are used.
 
     Returns
     -------
@@ -61,17 +68,22 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     """
     if isinstance(model, (str, Path)):
         model = load_model(model, markers=markers)
+    if options.uncertain is None and model.path is not None:
+        from .default_job import free_axes
+
+        declared = free_axes(model.path)
+        if declared is not None:
+            options = dataclasses.replace(options, uncertain=declared)
     named = {}
     items = trials.items() if isinstance(trials, dict) else ((trial_name(t), t) for t in trials)
     for name, trial in items:
-        named[name] = trial if not isinstance(trial, (str, Path)) else _prepare(trial, rotate=rotate, filter_hz=filter_hz)
+        named[name] = _prepare(trial, rotate=rotate, filter_hz=filter_hz)
     static_name = None
     if static is not None:
         static_name = trial_name(static) if isinstance(static, (str, Path)) else "static"
         if static_name in named:
             static_name = f"{static_name}_static"
-        named[static_name] = static if not isinstance(static, (str, Path)) else _prepare(
-            static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
+        named[static_name] = _prepare(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
     if not named:
         raise ConfigError("calibration needs at least one trial")
     return calibrate_trials(model, named, static=static_name, uniform_factor=uniform_factor_for(model, height),

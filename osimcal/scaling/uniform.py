@@ -37,8 +37,7 @@ def model_height(model, *, search_paths=(), meshes: bool = True) -> float:
 
 def measure_height(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str]:
     """(`model_height`, a note saying what it was measured from)."""
-    from ..mesh.lookup import find_mesh
-    from ..mesh.vtp import read_vtp_arrays
+    from ..mesh.lookup import find_mesh, load_mesh
 
     state = kinematic_state(model, model.default_q[None])
     up = _up(model)
@@ -50,10 +49,10 @@ def measure_height(model, *, search_paths=(), meshes: bool = True) -> tuple[floa
         for b, body in enumerate(model.bodies):
             for mesh in body.meshes:
                 path = find_mesh(mesh.mesh_file, model.path, search_paths) if mesh.mesh_file else None
-                if path is None or path.suffix.lower() != ".vtp":
+                if path is None:
                     missing.append(mesh.mesh_file)
                     continue
-                local = read_vtp_arrays(path)["points"] * mesh.scale_factors
+                local = np.asarray(load_mesh(path).vertices, dtype=float) * mesh.scale_factors
                 in_body = local @ mesh.X_B_F[:3, :3].T + mesh.X_B_F[:3, 3]
                 heights.append((in_body @ state.R[0, b].T + state.p[0, b]) @ up)
                 used += 1

@@ -1,0 +1,66 @@
+"""The default job: the shipped whole-body model calibrated on the shipped synthetic throws.
+
+`osimcal calibrate` with no arguments runs it (the README's first command). The sample's truth
+(`models/sample/truth.json`) is known, so the run can print its lengths against the truth.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import ConfigError
+from .calibrate import CalibrationOptions
+from .setup import CalibrationSetup
+
+__all__ = ["models_folder", "free_axes", "default_setup", "truth_lengths", "OUTPUT"]
+
+OUTPUT = Path("osimcal_output") / "sample_calibration"
+
+
+def models_folder() -> Path:
+    """The source tree's `models/` folder (shipped models and sample data)."""
+    for candidate in (Path(__file__).resolve().parents[2] / "models", Path.cwd() / "models"):
+        if (candidate / "osim" / "wholebody.osim").exists():
+            return candidate
+    raise ConfigError("the shipped models and sample data (models/) were not found: run from a clone of the "
+                      "osimcal repository installed with 'pip install -e .'")
+
+
+def free_axes(model_file) -> dict | None:
+    """The uncertain markers and their free axes declared beside a model, as
+    ``<model stem>_free_axes.json`` ({marker: ["x", "z"], ...}); None when there is no such file."""
+    path = Path(model_file).with_name(Path(model_file).stem + "_free_axes.json")
+    if not path.exists():
+        return None
+    try:
+        table = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read the free-axes table: {exc}") from None
+    return {name: "".join(axes) for name, axes in table.items() if axes}
+
+
+def default_setup() -> CalibrationSetup:
+    """Calibrate models/osim/wholebody.osim on models/sample/throw1..4.c3d (Z-up lab, 5 Hz)."""
+    models = models_folder()
+    model = models / "osim" / "wholebody.osim"
+    truth = json.loads((models / "sample" / "truth.json").read_text())
+    trials = tuple(sorted((models / "sample").glob("throw*.c3d")))
+    return CalibrationSetup(
+        model_file=model,
+        trial_files=trials,
+        height=float(truth["subject"]["height_m"]),
+        mass=float(truth["subject"]["mass_kg"]),
+        lab_axes="zup",
+        filter_cutoff=5.0,
+        results_directory=OUTPUT,
+        options=CalibrationOptions(uncertain=free_axes(model), bootstrap=20),
+    )
+
+
+def truth_lengths(model) -> dict:
+    """The sample subject's true segment lengths, keyed as `segment_lengths` keys them."""
+    truth = json.loads((models_folder() / "sample" / "truth.json").read_text())
+    child_of = {j.name: model.bodies[j.child].name for j in model.joints}
+    return {f"{e['segment']}->{child_of[e['distal_joint']]}": float(e["length_m"]) for e in truth["segment_lengths"]
+            if e["distal_joint"] in child_of}
