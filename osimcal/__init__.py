@@ -7,10 +7,39 @@ Conventions used throughout
 - SI units inside: metres and radians. Degrees appear only in files OpenSim wants in degrees.
 - Transforms are named X_A_B: the pose of frame B expressed in frame A, so that adjacent frames
   cancel: X_G_C = X_G_B @ X_B_C, and p_G = X_G_B @ p_B.
+
+The public API (imported on first use, so that ``import osimcal`` stays fast):
+`load_model`, `write_model`, `read_markers`, `inverse_kinematics`, `scale` (per-body factors),
+`uniform_scale`, `calibrate`, `write_calibration`.
 """
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-from .model import load_model  # noqa: E402
+_EXPORTS = {
+    "load_model": ("osimcal.model", "load_model"),
+    "write_model": ("osimcal.model.write", "write_model"),
+    "read_markers": ("osimcal.mocap", "read_markers"),
+    "inverse_kinematics": ("osimcal.ik", "inverse_kinematics"),
+    "scale": ("osimcal.scaling", "scale_model"),
+    "uniform_scale": ("osimcal.scaling", "uniform_scale"),
+    "run_scale_setup": ("osimcal.scaling", "run_scale_setup"),
+    "calibrate": ("osimcal.calibration", "calibrate"),
+    "write_calibration": ("osimcal.calibration", "write_calibration"),
+}
 
-__all__ = ["load_model", "__version__"]
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        module, attribute = _EXPORTS[name]
+        return getattr(importlib.import_module(module), attribute)
+    raise AttributeError(f"module 'osimcal' has no attribute '{name}'")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -65,6 +65,38 @@ def _parse_weights(items) -> dict | None:
     return weights
 
 
+def _cmd_fk(args) -> int:
+    import numpy as np
+
+    from .kinematics.motion import coordinates_from_motion
+    from .mocap import MarkerTrajectories, read_motion, write_trc
+    from .model import load_model
+
+    model = load_model(args.model, markers=args.markers)
+    if not model.markers:
+        raise OsimcalError(f"{args.model}: the model has no markers (attach a marker set with --markers)")
+    table = read_motion(args.motion)
+    q = coordinates_from_motion(model, table)
+    x = model.marker_positions(q)
+    rate = (table.n_rows - 1) / float(table.times[-1] - table.times[0]) if table.n_rows > 1 else 0.0
+    trajectories = MarkerTrajectories(table.times, tuple(model.marker_names), x, rate, str(args.motion), {"units": "m"})
+    from .atomic import refuse_overwrite_input
+
+    refuse_overwrite_input(args.output, [args.model, args.motion, args.markers])
+    write_trc(args.output, trajectories, units="mm")
+    print(f"wrote {args.output}: {len(model.markers)} markers, {table.n_rows} frames")
+    return 0
+
+
+def _add_fk(sub) -> None:
+    p = sub.add_parser("fk", help="marker trajectories of a motion (.mot/.sto) -> .trc (mm)")
+    p.add_argument("model", help="OpenSim model (.osim)")
+    p.add_argument("motion", help="coordinates (.mot/.sto; degrees or radians as its header says)")
+    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach")
+    p.add_argument("-o", "--output", required=True, help="output .trc")
+    p.set_defaults(func=_cmd_fk)
+
+
 def _cmd_ik(args) -> int:
     from pathlib import Path
 
@@ -308,7 +340,7 @@ def _add_scale(sub) -> None:
     p.set_defaults(func=_cmd_scale)
 
 
-_COMMANDS = [_add_info, _add_ik, _add_calibrate, _add_convert, _add_scale]
+_COMMANDS = [_add_info, _add_fk, _add_ik, _add_calibrate, _add_convert, _add_scale]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from ..errors import OsimParseError
 from ..model.parse import read_document
 from ..model.xmlutil import bool_of, child, describe, elements, float_of, text_of
 
-__all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file"]
+__all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file", "setup_path", "tasks_from_element"]
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,16 @@ class IKSetup:
     constraint_weight: float = np.inf
 
 
-def _path(base: Path, value: str | None) -> Path | None:
+def setup_path(base: Path, value: str | None) -> Path | None:
+    """A path named in a setup, relative to the setup's folder; None for empty / Unassigned."""
     if value is None or value.strip() in ("", "Unassigned"):
         return None
     p = Path(value.strip())
     return p if p.is_absolute() else base / p
 
 
-def _tasks_from(element, path) -> TaskSet:
+def tasks_from_element(element, path) -> TaskSet:
+    """The TaskSet of an <IKTaskSet> element (applied marker weights, coordinate tasks)."""
     weights, coords, disabled = {}, [], []
     for task in elements(child(element, "objects")):
         name = task.get("name")
@@ -87,7 +89,7 @@ def read_task_set(path) -> TaskSet:
     ts = root if root.tag == "IKTaskSet" else child(root, "IKTaskSet")
     if ts is None:
         raise OsimParseError(path, "no <IKTaskSet> element", root.sourceline)
-    return _tasks_from(ts, path)
+    return tasks_from_element(ts, path)
 
 
 def read_ik_setup(path) -> IKSetup:
@@ -100,9 +102,9 @@ def read_ik_setup(path) -> IKSetup:
     base = path.parent
     ts = child(tool, "IKTaskSet")
     if ts is not None and ts.get("file"):
-        tasks = read_task_set(_path(base, ts.get("file")))
+        tasks = read_task_set(setup_path(base, ts.get("file")))
     else:
-        tasks = _tasks_from(ts, path) if ts is not None else TaskSet()
+        tasks = tasks_from_element(ts, path) if ts is not None else TaskSet()
     time_range = None
     text = text_of(tool, "time_range")
     if text:
@@ -113,10 +115,10 @@ def read_ik_setup(path) -> IKSetup:
     cw = text_of(tool, "constraint_weight", "inf")
     setup = IKSetup(
         path=path,
-        model_file=_path(base, text_of(tool, "model_file")),
-        marker_file=_path(base, text_of(tool, "marker_file")),
-        coordinate_file=_path(base, text_of(tool, "coordinate_file")),
-        output_motion_file=_path(base, text_of(tool, "output_motion_file")),
+        model_file=setup_path(base, text_of(tool, "model_file")),
+        marker_file=setup_path(base, text_of(tool, "marker_file")),
+        coordinate_file=setup_path(base, text_of(tool, "coordinate_file")),
+        output_motion_file=setup_path(base, text_of(tool, "output_motion_file")),
         time_range=time_range,
         tasks=tasks,
         accuracy=float_of(tool, "accuracy", 1e-5, path),

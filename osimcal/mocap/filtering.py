@@ -6,8 +6,6 @@ Arrays have time on axis 0: (N,), (N, K) or (N, M, 3); every other index is a se
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import butter, sosfiltfilt
 
 from ..errors import ConfigError
 
@@ -24,6 +22,8 @@ def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4) -> np.ndarray
                           f"{nyquist:g} Hz (sampling rate {rate:g} Hz)")
     if int(order) != order or order < 1:
         raise ConfigError(f"filter order must be a positive integer, got {order}")
+    from scipy.signal import butter  # imported on use: scipy.signal takes half a second to load
+
     return butter(int(order), cutoff_hz / nyquist, btype="low", output="sos")
 
 
@@ -61,6 +61,8 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
     length - 1 (edges then less accurate); runs of 1 or 2 samples are returned unchanged.
     """
     x = np.asarray(positions, dtype=np.float64)
+    from scipy.signal import sosfiltfilt
+
     sos = butterworth_sos(rate, cutoff_hz, order)
     padlen = int(np.ceil(3 * rate / cutoff_hz)) if padlen is None else int(padlen)
     flat = x.reshape(x.shape[0], -1)
@@ -103,6 +105,8 @@ def fill_gaps(positions, times, max_gap_frames: int) -> np.ndarray:
     out = np.array(flat, dtype=np.float64, copy=True)
     if max_gap_frames == 0:
         return out.reshape(x.shape)
+    from scipy.interpolate import CubicSpline
+
     nan = np.isnan(flat)
     for k in np.flatnonzero(nan.any(axis=0)):
         valid = ~nan[:, k]

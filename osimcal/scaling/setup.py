@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OsimParseError
-from ..ik.setup import TaskSet, _tasks_from
-from ..ik.setup import _path as _file
+from ..ik.setup import TaskSet, tasks_from_element
+from ..ik.setup import setup_path as _file
 from ..model.parse import read_document
 from ..model.xmlutil import bool_of, child, describe, elements, float_of, floats_of, text_of
 
@@ -183,7 +183,7 @@ def read_scale_setup(path) -> ScaleSetup:
         inputs += [tpath] if tpath != path else []
         values.update(
             placer_apply=bool_of(placer, "apply", True, path),
-            tasks=_tasks_from(tset, tpath) if tset is not None else TaskSet(),
+            tasks=tasks_from_element(tset, tpath) if tset is not None else TaskSet(),
             placer_marker_file=_file(base, text_of(placer, "marker_file")),
             coordinate_file=_file(base, text_of(placer, "coordinate_file")),
             placer_time_range=_time_range(placer, "time_range", path),
