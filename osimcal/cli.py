@@ -190,6 +190,13 @@ def _cmd_calibrate(args) -> int:
     from .calibration.run import run_setup
 
     say = None if args.quiet else (lambda message: print(message, file=sys.stderr, flush=True))
+    if args.cross:
+        from .report.cross import run_cross
+
+        outdir = Path(setup.results_directory or "calibration_out")
+        written = run_cross(setup, outdir, progress=say)
+        print(f"cross-trial calibration of {len(setup.trial_files)} trials: {len(written)} files in {outdir.resolve()}")
+        return _cmd_report(argparse.Namespace(outdir=outdir, compare=None))
     result, written = run_setup(setup, progress=say)
     truth = None
     if default_job:
@@ -200,6 +207,7 @@ def _cmd_calibrate(args) -> int:
     print(f"outputs in {Path(setup.results_directory or 'calibration_out').resolve()}:")
     for path in written:
         print(f"  {Path(path).name}")
+    _cmd_report(argparse.Namespace(outdir=Path(setup.results_directory or "calibration_out"), compare=None))
     return 0
 
 
@@ -229,6 +237,9 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers")
     p.add_argument("--filter", type=float, metavar="HZ", help="low-pass the markers (4th-order zero-lag Butterworth)")
     p.add_argument("-o", "--output", help="output folder")
+    p.add_argument("--cross", action="store_true",
+                   help="calibrate on each trial in turn (OUTDIR/<trial>/), reconstruct every other trial with each "
+                        "calibrated model (OUTDIR/<trial>/cross/), then report")
     p.set_defaults(func=_cmd_calibrate)
 
 
@@ -340,7 +351,31 @@ def _add_scale(sub) -> None:
     p.set_defaults(func=_cmd_scale)
 
 
-_COMMANDS = [_add_info, _add_fk, _add_ik, _add_calibrate, _add_convert, _add_scale]
+def _cmd_report(args) -> int:
+    """`osimcal report OUTDIR`: the report of the calibrations in OUTDIR, from its files; 2 when there is none."""
+    from pathlib import Path
+
+    from .report import write_report
+
+    report = write_report(args.outdir, compare=args.compare)
+    for problem in report.problems:
+        print(f"report: {problem}", file=sys.stderr)
+    print(f"report: {Path(args.outdir).resolve() / 'report.html'} (and report.md, report_*.csv, report_*.png)")
+    if report.empty:
+        print(f"osimcal: error: {args.outdir}: no calibration results to report (the report says so)", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _add_report(sub) -> None:
+    p = sub.add_parser("report", help="write report.md/.html, CSV tables and plots of the calibrations in an output folder")
+    p.add_argument("outdir", help="output folder of 'osimcal calibrate' (with or without --cross)")
+    p.add_argument("--compare", metavar="CSV", help="reference lengths of a second method (rows name,length in m; "
+                                                    "mm when the header says so) for epsilon_n")
+    p.set_defaults(func=_cmd_report)
+
+
+_COMMANDS = [_add_info, _add_fk, _add_ik, _add_calibrate, _add_convert, _add_scale, _add_report]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -81,12 +81,19 @@ def _mean_error(results) -> float:
     return float(values.mean())
 
 
-def _run_ik(model, trials, weights, initial=None, progress=None):
-    """IK of every trial; `initial` maps trial names to starting coordinates (N, n)."""
+ITERATION_TOLERANCE = 1e-4
+"""IK step tolerance (rad / m) inside the iterations; the final IK uses the IK default (1e-6)."""
+
+
+def _run_ik(model, trials, weights, initial=None, tolerance=ITERATION_TOLERANCE):
+    """IK of every trial; `initial` maps trial names to starting coordinates (N, n). Inside the
+    iterations (loose tolerance) a frame gets at most 30 iterations: far from the subject's
+    geometry, poses crawl along flat valleys that the next geometric stage reshapes anyway."""
     out = {}
+    cap = 30 if tolerance >= ITERATION_TOLERANCE else 100
     for name, trial in trials.items():
         init = None if initial is None else initial[name]
-        out[name] = inverse_kinematics(model, trial, weights, initial=init, quiet=True, progress=progress)
+        out[name] = inverse_kinematics(model, trial, weights, initial=init, quiet=True, tolerance=tolerance, max_iterations=cap)
     return out
 
 
@@ -202,6 +209,8 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             break
     if not converged:
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
+    if not (options.polish_frames > 0 and options.joint):
+        ik = _run_ik(current, trials, weights, initial={name: r.q for name, r in ik.items()}, tolerance=1e-6)
     if options.polish_frames > 0 and options.joint:
         # One last geometric stage over many frames (evenly spread over every pool), then IK:
         # the random subset only speeds the iterations up; the final geometry uses more data.
@@ -219,7 +228,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             initial[trial_names[t]][f] = q_sub[row]
         k, d = geometry_of(theta)
         current = scaled_model(model, k, d)
-        ik = _run_ik(current, trials, weights, initial=initial)
+        ik = _run_ik(current, trials, weights, initial=initial, tolerance=1e-6)
         error = _mean_error(ik.values())
         history.append({"iteration": "polish", "mean_error_m": error, "criterion": None, "factors": k.tolist(),
                         "frames": int(pairs.shape[0])})

@@ -164,7 +164,7 @@ def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tas
 
 def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coordinate_tasks=(),
                        coordinate_file=None, rotate=None, progress=None, stride=None, initial=None,
-                       quiet: bool = False) -> IKResult:
+                       quiet: bool = False, tolerance: float = 1e-6, max_iterations: int = 100) -> IKResult:
     """Inverse kinematics of a trial.
 
     Parameters
@@ -181,6 +181,8 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     initial : (N, n_coordinates) starting coordinates for every frame (a previous solution);
         then all frames are solved at once from there, without the coarse-to-fine passes.
     quiet : collect the notes in the result without warning.
+    tolerance : a frame's solve stops when its largest step is below this (rad or m), or
+        after `max_iterations` iterations.
 
     Returns
     -------
@@ -202,11 +204,13 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
         initial = np.asarray(initial, dtype=float)
         if initial.shape != (trial.n_frames, len(model.coordinates)):
             raise ConfigError(f"initial coordinates must have shape ({trial.n_frames}, {len(model.coordinates)}), got {initial.shape}")
-        u, cost, iterations = solve_warm(problem, initial[:, model.independent], progress=progress)
+        u, cost, iterations = solve_warm(problem, initial[:, model.independent], progress=progress, tolerance=tolerance,
+                                         max_iterations=max_iterations)
     else:
         if stride is None:
             stride = max(1, int(round(0.1 * trial.rate))) if trial.rate > 0 else 8
-        u, cost, iterations = solve_trial(problem, problem.base[model.independent], stride=stride, progress=progress)
+        u, cost, iterations = solve_trial(problem, problem.base[model.independent], stride=stride, progress=progress,
+                                          tolerance=tolerance, max_iterations=max_iterations)
     errors = marker_errors(problem, u)
     present = (~np.isnan(problem.targets[..., 0])).sum(axis=1)
     failed = present < MIN_MARKERS

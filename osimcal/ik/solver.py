@@ -182,7 +182,7 @@ def solve_batch(problem: IKProblem, u0, frames=None, *, max_iterations: int = 10
         lam[acc] = np.maximum(lam[acc] / 10.0, 1e-12)
         lam[idx[~better]] *= 8.0
         iterations[idx] += 1
-        done = (better & ((moved < tolerance) | (decrease < 1e-12))) | (lam[idx] > 1e12)
+        done = (better & ((moved < tolerance) | (decrease < 1e-10))) | (lam[idx] > 1e12)
         active[idx[done]] = False
     return u, cost, iterations
 
@@ -337,7 +337,8 @@ def periodic_coordinates(model, problem: IKProblem) -> np.ndarray:
     return mask
 
 
-def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk: int = 2000, progress=None):
+def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk: int = 2000, progress=None,
+                tolerance: float = 1e-6, max_iterations: int = 100):
     """Solve all frames coarse to fine, with a bounded number of sequential steps.
 
     Frame 0 is solved robustly. Anchor frames `4 * stride` apart are grouped in runs of four;
@@ -384,17 +385,18 @@ def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk:
             continue
         known = np.flatnonzero(solved)
         init = np.stack([np.interp(frames, known, u[known, j]) for j in range(n_u)], axis=1)
-        tol = 1e-6 if level == 1 else 1e-4
+        tol = tolerance if level == 1 else max(tolerance, 1e-4)
         for first in range(0, frames.size, chunk):
             part = frames[first : first + chunk]
-            u[part], cost[part], iterations[part] = solve_batch(problem, init[first : first + chunk], part, tolerance=tol)
+            u[part], cost[part], iterations[part] = solve_batch(problem, init[first : first + chunk], part, tolerance=tol,
+                                                                max_iterations=max_iterations)
             solved[part] = True
             if progress is not None:
                 progress(int(solved.sum()), N)
         u, cost = _rescue(problem, u, cost, solved)
     # The levels above were solved loosely: polish them to the final tolerance.
     loose = np.arange(0, N, max(1, stride))
-    u[loose], cost[loose], extra = solve_batch(problem, u[loose], loose)
+    u[loose], cost[loose], extra = solve_batch(problem, u[loose], loose, tolerance=tolerance, max_iterations=max_iterations)
     iterations[loose] += extra
     # One Euler branch per joint for the whole trial, continuous angles, frame 0 in (-pi, pi].
     u = canonical_angles(problem, u)
@@ -403,7 +405,8 @@ def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk:
     return u, cost, iterations
 
 
-def solve_warm(problem: IKProblem, u_init, *, chunk: int = 2000, progress=None):
+def solve_warm(problem: IKProblem, u_init, *, chunk: int = 2000, progress=None, tolerance: float = 1e-6,
+               max_iterations: int = 100):
     """All frames at once (in chunks), each from its own start (a previous solution).
 
     Returns u (N, n_independent), cost (N,), iterations (N,)."""
@@ -413,7 +416,8 @@ def solve_warm(problem: IKProblem, u_init, *, chunk: int = 2000, progress=None):
     iterations = np.empty(N, dtype=int)
     for first in range(0, N, chunk):
         part = np.arange(first, min(N, first + chunk))
-        u[part], cost[part], iterations[part] = solve_batch(problem, u[part], part)
+        u[part], cost[part], iterations[part] = solve_batch(problem, u[part], part, tolerance=tolerance,
+                                                            max_iterations=max_iterations)
         if progress is not None:
             progress(int(part[-1]) + 1, N)
     u, cost = _rescue(problem, u, cost, np.ones(N, dtype=bool))
