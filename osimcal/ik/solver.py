@@ -296,11 +296,13 @@ def solve_robust(problem: IKProblem, u0, frames):
     frames = np.asarray(frames)
     starts = _root_starts(problem, u0, frames)  # (S, F, n)
     S = starts.shape[0]
-    u, cost, _ = solve_batch(problem, starts.reshape(S * frames.size, -1), np.tile(frames, S))
+    # A few iterations from every start tell the basins apart; only the best start is finished.
+    u, cost, _ = solve_batch(problem, starts.reshape(S * frames.size, -1), np.tile(frames, S), max_iterations=12)
     u, cost = u.reshape(S, frames.size, -1), cost.reshape(S, frames.size)
-    best = np.argmin(cost, axis=0)
     pick = np.arange(frames.size)
-    return canonical_angles(problem, u[best, pick], frames), cost[best, pick]
+    best = np.argmin(cost, axis=0)
+    u, cost, _ = solve_batch(problem, u[best, pick], frames)
+    return canonical_angles(problem, u, frames), cost
 
 
 def _rescue(problem: IKProblem, u, cost, solved):

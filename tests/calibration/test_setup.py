@@ -1,0 +1,65 @@
+"""Calibration setup files: the printed template reads back, options and paths round-trip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from osimcal.calibration import CalibrationOptions, CalibrationSetup, read_setup, write_setup
+from osimcal.cli import main
+from osimcal.errors import OsimParseError
+
+
+def test_print_setup_is_a_readable_template(tmp_path, capsys):
+    assert main(["calibrate", "--print-setup"]) == 0
+    text = capsys.readouterr().out
+    path = tmp_path / "Setup_Calibrate.xml"
+    path.write_text(text)
+    setup = read_setup(path)
+    assert setup.options == CalibrationOptions()
+    assert setup.model_file == tmp_path / "generic.osim" and setup.height == pytest.approx(1.80)
+    assert "<!--" in text  # commented
+
+
+def test_setup_round_trip(tmp_path):
+    options = CalibrationOptions(frames=12, subset="diverse", seed=4, bootstrap=7, factor_bounds=(0.7, 1.3),
+                                 symmetric=True, uncertain={"RASI": "xz", "C7": "y"}, weights={"RASI": 2.0},
+                                 tied=("talus_r",), static_use="dynamic")
+    setup = CalibrationSetup(model_file=tmp_path / "m.osim", marker_set_file=tmp_path / "set.xml",
+                             trial_files=(tmp_path / "a.c3d", tmp_path / "b.trc"), static_file=tmp_path / "s.trc",
+                             static_time_range=(1.0, 2.0), height=1.7, mass=70.0, lab_axes="zup", filter_cutoff=5.0,
+                             results_directory=tmp_path / "out", options=options)
+    written = write_setup(setup, tmp_path / "setup.xml")
+    again = read_setup(written)
+    assert again == setup
+
+
+def test_relative_paths_are_relative_to_the_setup(tmp_path):
+    folder = tmp_path / "study"
+    folder.mkdir()
+    (folder / "s.xml").write_text(
+        '<OpenSimDocument Version="40600"><OsimcalCalibrationTool name="x">'
+        "<model_file>models/m.osim</model_file><trial_files>t1.c3d t2.c3d</trial_files>"
+        "<frames>10</frames></OsimcalCalibrationTool></OpenSimDocument>")
+    setup = read_setup(folder / "s.xml")
+    assert setup.model_file == folder / "models" / "m.osim"
+    assert setup.trial_files == (folder / "t1.c3d", folder / "t2.c3d")
+    assert setup.options.frames == 10
+
+
+def test_bad_setup_values(tmp_path):
+    path = tmp_path / "bad.xml"
+    path.write_text('<OpenSimDocument><OsimcalCalibrationTool><frames>many</frames></OsimcalCalibrationTool></OpenSimDocument>')
+    with pytest.raises(OsimParseError, match="frames"):
+        read_setup(path)
+    path.write_text("<OpenSimDocument><ScaleTool/></OpenSimDocument>")
+    with pytest.raises(OsimParseError, match="OsimcalCalibrationTool"):
+        read_setup(path)
+
+
+def test_missing_trial_file_is_reported(tmp_path, capsys):
+    model = Path(__file__).resolve().parents[2] / "models" / "osim" / "wholebody.osim"
+    code = main(["calibrate", str(model), str(tmp_path / "missing.c3d"), "-o", str(tmp_path / "out")])
+    assert code == 2 and "missing.c3d" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
