@@ -66,8 +66,6 @@ def _parse_weights(items) -> dict | None:
 
 
 def _cmd_fk(args) -> int:
-    import numpy as np
-
     from .kinematics.motion import coordinates_from_motion
     from .mocap import MarkerTrajectories, read_motion, write_trc
     from .model import load_model

@@ -203,6 +203,11 @@ def _read_4x(tree, path, version) -> RawModel:
     for m in elements(child(child(model_el, "MarkerSet"), "objects")):
         markers.append(_marker_4x(m, component_path(m, model_el), m.get("_osimcal_source") or str(path)))
     couplers = _couplers(model_el, path, enforced_tag="isEnforced")
+    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers)
+
+
+def raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers) -> RawModel:
+    """The raw description with the model-level properties read from the <Model> element."""
     return RawModel(
         name=model_el.get("name", ""),
         path=Path(path),

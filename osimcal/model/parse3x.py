@@ -8,8 +8,6 @@ is named by ``<parent_body>``, the offsets are ``location_in_parent``/``orientat
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from ..errors import OsimParseError, UnsupportedComponentError
@@ -72,7 +70,7 @@ def _coordinates(j, path) -> list:
 
 def read(tree, path, version) -> RawModel:
     """Raw description of a 3.x model tree (see `osimcal.model.assemble`)."""
-    from .parse import _couplers, _model_element, custom_joint_axes  # shared 4.x/3.x pieces
+    from .parse import _couplers, _model_element, custom_joint_axes, raw_model  # shared 4.x/3.x pieces
 
     root = tree.getroot()
     model_el = _model_element(root, path)
@@ -135,16 +133,4 @@ def read(tree, path, version) -> RawModel:
             raise OsimParseError(source, f"marker '{m.get('name')}' names no body", line)
         markers.append(RawMarker(m.get("name"), _body_path(body), floats_of(m, "location", 3, [0, 0, 0], source), bool_of(m, "fixed", False, source), source, line))
     couplers = _couplers(model_el, path, enforced_tag="isDisabled")
-    return RawModel(
-        name=model_el.get("name", ""),
-        path=Path(path),
-        version=version,
-        document=tree,
-        frames=frames,
-        bodies=bodies,
-        joints=joints,
-        markers=markers,
-        couplers=couplers,
-        length_units=text_of(model_el, "length_units", "meters"),
-        gravity=floats_of(model_el, "gravity", 3, [0, -9.80665, 0], path),
-    )
+    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers)
