@@ -266,6 +266,12 @@ class Model:
 
         return marker_jacobian(self, q)
 
+    def write(self, path, *, inputs=()):
+        """Write the model's .osim document to `path` (atomically; never over its source file)."""
+        from .write import write_model
+
+        return write_model(self, path, inputs=inputs)
+
     def __repr__(self) -> str:
         return (
             f"<Model '{self.name}': {len(self.bodies)} bodies, {len(self.joints)} joints, "

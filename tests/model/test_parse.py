@@ -156,3 +156,16 @@ def test_every_joint_type_parses(tmp_path):
     for joint_type, names in COORDINATE_NAMES.items():
         model = load_model(_write(tmp_path, two_body_model(joint_type, extra_joint_xml="<radii_x_y_z>1 1 1</radii_x_y_z>" if joint_type == "EllipsoidJoint" else ""), f"{joint_type}.osim"))
         assert model.coordinate_names == [f"j1_{n}" for n in names] + ["k"]
+
+
+def test_model_write_round_trips_and_protects_its_source(shared, tmp_path):
+    from osimcal.errors import ConfigError
+
+    model = load_model(shared("arm26", "arm26.osim"))
+    out = model.write(tmp_path / "copy.osim")
+    again = load_model(out)
+    q = random_poses(model, 5)
+    np.testing.assert_array_equal(again.marker_positions(q), model.marker_positions(q))
+    assert "ForceSet" in out.read_text() and "Thelen2003Muscle" in out.read_text()  # what we do not model survives
+    with pytest.raises(ConfigError, match="overwrite"):
+        model.write(shared("arm26", "arm26.osim"))
