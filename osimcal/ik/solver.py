@@ -82,21 +82,22 @@ def normal_equations(state, bodies, x, w, diff, free):
     (sum w (|x|^2 I - x x^T), sum w x, sum w), so marker Jacobians are never formed.
     """
     n, F = x.shape[0], free.size
-    used = np.unique(bodies)
+    used, slot = np.unique(bodies, return_inverse=True)
+    S = np.zeros((bodies.size, used.size))
+    S[np.arange(bodies.size), slot] = 1.0  # marker -> body (one-hot): sums per body are products
     A = np.concatenate([state.W[:, used][:, :, free, :], state.V[:, used][:, :, free, :]], axis=3)  # (n, B', F, 6)
+    wx = w[:, :, None] * x  # (n, K, 3)
+    S1 = np.swapaxes(np.swapaxes(wx, 1, 2) @ S, 1, 2)  # (n, B', 3)
+    outer = (wx[:, :, :, None] * x[:, :, None, :]).reshape(n, -1, 9)  # (n, K, 9)
+    XX = np.swapaxes(np.swapaxes(outer, 1, 2) @ S, 1, 2).reshape(n, used.size, 3, 3)
     M = np.zeros((n, used.size, 6, 6))
-    r = np.zeros((n, used.size, 6))
-    for j, b in enumerate(used):
-        ks = np.flatnonzero(bodies == b)
-        wk, xk, dk = w[:, ks], x[:, ks], diff[:, ks]
-        S1 = np.einsum("nk,nki->ni", wk, xk)
-        M[:, j, :3, :3] = np.einsum("nk,nk->n", wk, (xk * xk).sum(axis=2))[:, None, None] * np.eye(3) - np.einsum("nk,nki,nkj->nij", wk, xk, xk)
-        K = skew(S1)
-        M[:, j, :3, 3:] = K
-        M[:, j, 3:, :3] = -K
-        M[:, j, 3:, 3:] = wk.sum(axis=1)[:, None, None] * np.eye(3)
-        r[:, j, :3] = np.einsum("nk,nki->ni", wk, cross(xk, dk))
-        r[:, j, 3:] = np.einsum("nk,nki->ni", wk, dk)
+    M[:, :, :3, :3] = np.einsum("nbii->nb", XX)[:, :, None, None] * np.eye(3) - XX
+    K = skew(S1)
+    M[:, :, :3, 3:] = K
+    M[:, :, 3:, :3] = -K
+    M[:, :, 3:, 3:] = (w @ S)[:, :, None, None] * np.eye(3)
+    r = np.concatenate([np.swapaxes(np.swapaxes(w[:, :, None] * cross(x, diff), 1, 2) @ S, 1, 2),
+                        np.swapaxes(np.swapaxes(w[:, :, None] * diff, 1, 2) @ S, 1, 2)], axis=2)  # (n, B', 6)
     G = A @ M  # (n, B', F, 6)
     A2 = np.swapaxes(A, 1, 2).reshape(n, F, -1)
     G2 = np.swapaxes(G, 1, 2).reshape(n, F, -1)

@@ -124,7 +124,8 @@ def length_spread(results, values: dict) -> bytes | None:
         ax.errorbar(xs, y + shift, xerr=[lo, hi], fmt="o", ms=4, capsize=2, label=cal.name)
     ax.axvline(0, color="0.5", lw=0.8)
     ax.set_yticks(y, names, fontsize=7)
-    ax.set_xlabel("difference from the mean over calibrations (%); bars: bootstrap 95 % interval")
+    bootstrap = any((c.summary.get("uncertainty") or {}).get("lengths_m") for c in cals)
+    ax.set_xlabel("difference from the mean over calibrations (%)" + ("; bars: bootstrap 95 % interval" if bootstrap else ""))
     ax.grid(axis="x", alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     return _png(fig)
@@ -153,17 +154,27 @@ def cross_heatmap(table) -> bytes | None:
 
 
 def trial_bars(table) -> bytes | None:
-    """Mean ± SD of the marker error per trial (Figure 3 form), bars grouped by calibration."""
+    """Mean ± SD of the marker error per trial (Figure 3 form): a group per trial, a bar per
+    calibrated model (hatched: the model's own calibration trial)."""
     rows = [r for r in table.rows if r[5] is not None]
     if not rows:
         return None
+    trials = list(dict.fromkeys(r[1] for r in rows))
+    cals = list(dict.fromkeys(r[0] for r in rows))
+    width = 0.8 / len(cals)
     fig, (ax,) = _figure(3.4)
-    x = np.arange(len(rows))
-    colours = {c: f"C{i % 10}" for i, c in enumerate(dict.fromkeys(r[0] for r in rows))}
-    ax.bar(x, [r[5] for r in rows], yerr=[r[6] for r in rows], capsize=3, color=[colours[r[0]] for r in rows],
-           hatch=None, alpha=0.85)
-    ax.set_xticks(x, [f"{r[1]}\n({r[0]})" if r[2] == "cross" else r[1] for r in rows], fontsize=7,
-                  rotation=30 if len(rows) > 6 else 0)
+    for i, cal in enumerate(cals):
+        mine = {r[1]: r for r in rows if r[0] == cal}
+        x = [trials.index(t) + (i - (len(cals) - 1) / 2) * width for t in mine]
+        bars = ax.bar(x, [r[5] for r in mine.values()], width * 0.95, yerr=[r[6] for r in mine.values()], capsize=3,
+                      color=f"C{i % 10}", label=f"model of {cal}" if len(cals) > 1 else None)
+        for bar, r in zip(bars, mine.values()):
+            if len(cals) > 1 and r[2] == "own":
+                bar.set_hatch("//")
+    ax.set_xticks(range(len(trials)), trials, fontsize=8)
+    ax.set_xlabel("trial")
     ax.set_ylabel("marker error (mm), mean ± SD")
     ax.grid(axis="y", alpha=0.3)
+    if len(cals) > 1:
+        ax.legend(fontsize=8, ncol=min(4, len(cals)))
     return _png(fig)

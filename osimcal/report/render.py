@@ -82,7 +82,8 @@ def html_page(title: str, sections: list, images: dict) -> str:
         parts.append(f"<h2>{html.escape(s.title)}</h2>")
         parts += [f"<p>{html.escape(p)}</p>" for p in s.paragraphs]
         if s.bullets:
-            parts.append("<ul>" + "".join(f'<li class="warn">{html.escape(b)}</li>' for b in s.bullets) + "</ul>")
+            items = [f"<li>{html.escape(b)}</li>" if b == "none" else f'<li class="warn">{html.escape(b)}</li>' for b in s.bullets]
+            parts.append("<ul>" + "".join(items) + "</ul>")
         for t in s.tables:
             if len(s.tables) > 1:
                 parts.append(f"<h3>{html.escape(t.title)}</h3>")

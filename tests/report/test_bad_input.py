@@ -1,0 +1,101 @@
+"""Bad input: no results, IK failed or missing, unreadable summaries, failed calibrations,
+bad reference lengths, too few trials for --cross, no matplotlib."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from osimcal import cli
+from osimcal.mocap import read_motion, write_motion
+from osimcal.report import plots, write_report
+
+from .conftest import WHOLEBODY
+from .files import read_csv
+
+
+@pytest.fixture
+def copy(cross_outdir, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(cross_outdir, out)
+    return out
+
+
+def test_empty_folder_gives_a_report_that_says_so(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli.main(["report", str(empty)]) == 2
+    assert "no calibration results" in capsys.readouterr().err
+    assert "There is nothing to report" in (empty / "report.md").read_text()
+    assert "There is nothing to report" in (empty / "report.html").read_text()
+    assert not list(empty.glob("report_*"))
+
+
+def test_missing_folder_is_an_error(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere: no such folder" in capsys.readouterr().err
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_failed_and_missing_ik_are_reported_and_the_rest_shown(copy):
+    path = copy / "part1" / "cross" / "part3_marker_errors.sto"
+    table = read_motion(path)
+    values = np.array(table.values)
+    values[:, table.columns.index("failed")] = 1.0  # every frame failed
+    values[:, 4:] = np.nan
+    write_motion(path, table.times, table.columns, values, in_degrees=False, name="Marker errors")
+    (copy / "part2" / "cross" / "part3_marker_errors.sto").unlink()  # its .mot is still there
+    for old in (copy / "part3" / "cross").glob("part1_*"):
+        old.unlink()  # never run
+    (copy / "part3" / "part3_marker_errors.sto").unlink()  # the calibration's own IK
+    report = write_report(copy)
+    problems = "\n".join(report.problems)
+    assert "calibration part1 (cross): trial part3: IK failed on every frame" in problems
+    assert "calibration part2 (cross): trial part3: no marker errors (part3_marker_errors.sto is missing)" in problems
+    assert "calibration part3: no cross-trial IK of part1" in problems
+    assert "calibration part3: trial part3: no marker errors" in problems
+    text = (copy / "report.md").read_text()
+    assert "IK failed on every frame" in text and "part3_marker_errors.sto is missing" in text
+    matrix = {r["calibration"]: r for r in read_csv(copy / "report_cross_matrix.csv")}
+    assert matrix["part1"]["part3_mm"] == matrix["part2"]["part3_mm"] == matrix["part3"]["part1_mm"] == matrix["part3"]["part3_mm"] == ""
+    assert float(matrix["part1"]["part1_mm"]) > 0 and float(matrix["part3"]["part2_mm"]) > 0
+    trials = read_csv(copy / "report_trial_errors.csv")
+    assert len(trials) == 8 and sum(r["mean_mm"] == "" for r in trials) == 3
+    assert len(list(copy.glob("report_*.png"))) == 6  # the plots are still drawn
+
+
+def test_unreadable_summary_and_failed_calibration(copy, capsys):
+    (copy / "part2" / "calibration.json").write_text("{ not json")
+    (copy / "part3" / "calibration_failed.txt").write_text("every frame of every trial failed IK: nothing to calibrate on\n")
+    assert cli.main(["report", str(copy)]) == 0
+    err = capsys.readouterr().err
+    assert "part2/calibration.json: cannot read the calibration summary" in err
+    assert "calibration part3 failed: every frame of every trial failed IK" in err
+    rows = read_csv(copy / "report_lengths.csv")
+    assert list(rows[0]) == ["length", "part1_mm", "mean_mm", "sd_mm", "sigma_n_pct"]
+    assert "calibration part3 failed" in (copy / "report.html").read_text()
+
+
+def test_bad_reference_lengths(copy, tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("length,metres\nthigh R,long\n")
+    assert cli.main(["report", str(copy), "--compare", str(bad)]) == 2
+    assert "row 2: expected 'name,length' with a number" in capsys.readouterr().err
+    assert cli.main(["report", str(copy), "--compare", str(tmp_path / "none.csv")]) == 2
+
+
+def test_cross_needs_two_trials(tmp_path, capsys):
+    trial = tmp_path / "t.trc"
+    assert cli.main(["-q", "calibrate", str(WHOLEBODY), str(trial), "--cross", "-o", str(tmp_path / "o")]) == 2
+    assert "--cross needs at least two trials" in capsys.readouterr().err
+
+
+def test_without_matplotlib_the_report_has_tables_only(copy, monkeypatch):
+    monkeypatch.setattr(plots, "available", lambda: False)
+    report = write_report(copy)
+    assert any("matplotlib is not installed" in p for p in report.problems)
+    assert not list(copy.glob("report_*.png"))  # the earlier plots are not left behind
+    html = (copy / "report.html").read_text()
+    assert "<img" not in html and 'id="table-cross_matrix"' in html

@@ -1,0 +1,122 @@
+"""The report's numbers, recomputed independently from the files of the output folder:
+the .sto marker errors (parsed as text), each calibration.json and the calibrated .osim."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from osimcal import cli
+from osimcal.mocap import read_motion, write_motion
+from osimcal.report import write_report
+
+from .conftest import PARTS
+from .files import hip_width, read_csv, sto_samples
+
+
+def _sto(outdir, calibration, motion):
+    own = calibration == motion
+    return outdir / calibration / (f"{motion}_marker_errors.sto" if own else f"cross/{motion}_marker_errors.sto")
+
+
+def _summary(outdir, calibration) -> dict:
+    return json.loads((outdir / calibration / "calibration.json").read_text())
+
+
+def test_cross_matrix_is_the_mean_error_of_each_file(cross_outdir):
+    rows = read_csv(cross_outdir / "report_cross_matrix.csv")
+    assert [r["calibration"] for r in rows] == list(PARTS)
+    for row in rows:
+        cal = row["calibration"]
+        for motion in PARTS:
+            assert float(row[f"{motion}_mm"]) == pytest.approx(1000 * sto_samples(_sto(cross_outdir, cal, motion))["all"].mean(), abs=1e-5)
+        # the diagonal is the self-calibrated trial's error, as the calibration itself computed it
+        assert float(row[f"{cal}_mm"]) == pytest.approx(1000 * _summary(cross_outdir, cal)["ik"][cal]["mean_marker_distance_m"], abs=1e-4)
+    matrix = np.array([[float(r[f"{m}_mm"]) for m in PARTS] for r in rows])
+    assert np.all((matrix > 3) & (matrix < 40)), f"implausible marker errors (mm): {matrix}"
+
+
+def test_per_trial_mean_and_sd_from_the_sto(cross_outdir):
+    rows = read_csv(cross_outdir / "report_trial_errors.csv")
+    assert sorted((r["calibration"], r["trial"]) for r in rows) == sorted((c, m) for c in PARTS for m in PARTS)
+    for row in rows:
+        assert row["ik"] == ("own" if row["calibration"] == row["trial"] else "cross")
+        s = sto_samples(_sto(cross_outdir, row["calibration"], row["trial"]))
+        assert int(row["frames"]) == s["frames"] and int(row["failed_frames"]) == s["failed"] == 0
+        assert float(row["mean_mm"]) == pytest.approx(1000 * s["all"].mean(), abs=1e-5)
+        assert float(row["sd_mm"]) == pytest.approx(1000 * s["all"].std(ddof=1), abs=1e-5)
+        assert float(row["rms_mm"]) == pytest.approx(1000 * np.sqrt(np.mean(s["all"] ** 2)), abs=1e-5)
+        assert float(row["max_mm"]) == pytest.approx(1000 * s["all"].max(), abs=1e-5)
+
+
+def test_lengths_table_sigma_n_from_each_calibration_json(cross_outdir):
+    rows = {r["length"]: r for r in read_csv(cross_outdir / "report_lengths.csv")}
+    lengths = [_summary(cross_outdir, p)["segment_lengths_m"] for p in PARTS]
+    assert len(lengths[0]) == 20
+    for name in lengths[0]:
+        values = 1000 * np.array([length[name] for length in lengths])
+        row = rows[name]
+        assert [float(row[f"{p}_mm"]) for p in PARTS] == pytest.approx(values, abs=1e-5)
+        assert float(row["mean_mm"]) == pytest.approx(values.mean(), abs=1e-5)
+        assert float(row["sigma_n_pct"]) == pytest.approx(100 * values.std(ddof=1) / values.mean(), abs=1e-5)
+    assert float(rows["femur_l->tibia_l"]["sigma_n_pct"]) > 0.1  # the three calibrations do differ
+    # the paper's names: the same joint-centre pairs, and the pelvis width from the .osim's hip frames
+    for named, key in (("thigh R", "femur_r->tibia_r"), ("shank L", "tibia_l->talus_l"), ("trunk height", "thorax->head"),
+                       ("upper arm R", "humerus_r->ulna_r"), ("upper arm L", "humerus_l->ulna_l")):
+        assert [float(rows[named][f"{p}_mm"]) for p in PARTS] == pytest.approx([float(rows[key][f"{p}_mm"]) for p in PARTS], abs=1e-4)
+    width = [1000 * hip_width(cross_outdir / p / "wholebody_calibrated.osim") for p in PARTS]
+    assert [float(rows["pelvis width"][f"{p}_mm"]) for p in PARTS] == pytest.approx(width, abs=1e-4)
+    assert 150 < np.mean(width) < 250 and "lower arm R" in rows
+
+
+def test_convergence_and_markers_from_the_files(cross_outdir):
+    rows = read_csv(cross_outdir / "report_convergence.csv")
+    for p in PARTS:
+        history = _summary(cross_outdir, p)["iterations"]
+        mine = [r for r in rows if r["calibration"] == p]
+        assert [float(r["mean_error_mm"]) for r in mine] == pytest.approx([1000 * h["mean_error_m"] for h in history], abs=1e-5)
+    markers = read_csv(cross_outdir / "report_markers.csv")
+    own = {p: sto_samples(_sto(cross_outdir, p, p))["markers"] for p in PARTS}
+    assert len(markers) == len(own["part1"]) == 40
+    for row in markers:
+        values = [1000 * own[p][row["marker"]].mean() for p in PARTS]
+        assert [float(row[f"{p}_mm"]) for p in PARTS] == pytest.approx(values, abs=1e-5)
+        assert float(row["mean_mm"]) == pytest.approx(np.mean(values), abs=1e-5)
+    means = [float(r["mean_mm"]) for r in markers]
+    assert means == sorted(means, reverse=True)
+
+
+def test_report_later_on_its_own_with_a_second_method(cross_outdir, tmp_path, capsys):
+    out = tmp_path / "copy"
+    shutil.copytree(cross_outdir, out)
+    for old in out.glob("report*"):
+        old.unlink()
+    reference = tmp_path / "vicon.csv"
+    reference.write_text("length,length (mm)\nthigh R,512.3\npelvis->thorax,120\nno such length,100\n")
+    assert cli.main(["report", str(out), "--compare", str(reference)]) == 0
+    assert "no such length" in capsys.readouterr().err
+    rows = {r["length"]: r for r in read_csv(out / "report_lengths.csv")}
+    thigh = np.array([float(rows["thigh R"][f"{p}_mm"]) for p in PARTS])
+    assert float(rows["thigh R"]["epsilon_n_pct"]) == pytest.approx(100 * np.mean(np.abs(thigh - 512.3) / 512.3), abs=1e-5)
+    trunk = np.array([_summary(out, p)["segment_lengths_m"]["pelvis->thorax"] for p in PARTS])
+    assert float(rows["pelvis->thorax"]["epsilon_n_pct"]) == pytest.approx(100 * np.mean(np.abs(trunk - 0.120) / 0.120), abs=1e-5)
+    assert rows["shank R"]["epsilon_n_pct"] == ""  # no reference: undefined, not zero
+    assert "εn" in (out / "report.md").read_text()
+
+
+def test_report_numbers_follow_the_files_not_the_run(cross_outdir, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(cross_outdir, out)
+    path = out / "part2" / "cross" / "part1_marker_errors.sto"
+    table = read_motion(path)
+    values = np.array(table.values)
+    values[:, 4:] *= 2.0  # every marker distance doubled
+    write_motion(path, table.times, table.columns, values, in_degrees=False, name="Marker errors")
+    before = {r["calibration"]: r for r in read_csv(cross_outdir / "report_cross_matrix.csv")}
+    write_report(out)
+    after = {r["calibration"]: r for r in read_csv(out / "report_cross_matrix.csv")}
+    assert float(after["part2"]["part1_mm"]) == pytest.approx(2 * float(before["part2"]["part1_mm"]), abs=1e-5)
+    assert after["part1"] == before["part1"]
