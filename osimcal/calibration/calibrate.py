@@ -48,7 +48,7 @@ class CalibrationOptions:
     static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
     tied: tuple = ()  # body names forced to follow their parent
     joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
-    polish_frames: int = 200  # after convergence, one last stage on this many evenly spaced frames (0: none)
+    polish_frames: int = 100  # after convergence, one last stage on this many evenly spaced frames (0: none)
 
 
 @dataclass

@@ -13,14 +13,14 @@ from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
 from .output import write_calibration
 from .setup import CalibrationSetup, check_setup, write_setup
 
-__all__ = ["calibrate", "run_setup", "trial_name"]
+__all__ = ["calibrate", "run_setup", "trial_name", "prepare_trial"]
 
 
 def trial_name(path) -> str:
     return Path(path).stem
 
 
-def _prepare(source, *, rotate, filter_hz, time_range=None):
+def prepare_trial(source, *, rotate, filter_hz, time_range=None):
     """A trial read from a path (rotated lab -> model) or given in memory (taken as is), cut to
     its time range and low-passed."""
     if isinstance(source, (str, Path)):
@@ -77,13 +77,13 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     named = {}
     items = trials.items() if isinstance(trials, dict) else ((trial_name(t), t) for t in trials)
     for name, trial in items:
-        named[name] = _prepare(trial, rotate=rotate, filter_hz=filter_hz)
+        named[name] = prepare_trial(trial, rotate=rotate, filter_hz=filter_hz)
     static_name = None
     if static is not None:
         static_name = trial_name(static) if isinstance(static, (str, Path)) else "static"
         if static_name in named:
             static_name = f"{static_name}_static"
-        named[static_name] = _prepare(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
+        named[static_name] = prepare_trial(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
     if not named:
         raise ConfigError("calibration needs at least one trial")
     return calibrate_trials(model, named, static=static_name, uniform_factor=uniform_factor_for(model, height),

@@ -161,10 +161,12 @@ def undetermined(problem: Stage1Problem, theta, names, threshold: float = 1e-6) 
     Js = J * scale
     if Js.size == 0:
         return []
-    _, s, Vt = np.linalg.svd(Js, full_matrices=False)
-    weak = s < threshold * s[0]
+    # Singular directions of Js from the eigenvectors of Js^T Js (small and fast to decompose).
+    eigenvalues, vectors = np.linalg.eigh(Js.T @ Js)
+    s = np.sqrt(np.clip(eigenvalues, 0.0, None))
+    weak = s < threshold * s.max()
     flagged = set()
-    for row in Vt[weak]:
+    for row in vectors[:, weak].T:
         flagged.update(np.flatnonzero(np.abs(row) > 0.3 * np.abs(row).max()).tolist())
     # a parameter no residual depends on at all is undetermined too
     flagged.update(np.flatnonzero(np.abs(Js).max(axis=0) < 1e-12 * max(1.0, np.abs(Js).max())).tolist())

@@ -291,7 +291,7 @@ def canonical_angles(problem: IKProblem, u, frames=None) -> np.ndarray:
     return out
 
 
-def solve_robust(problem: IKProblem, u0, frames):
+def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max_iterations: int = 100):
     """Frames solved without a warm start: every root-fitted start and the plain start solved
     side by side in one batch, the best kept. Returns (u, cost)."""
     frames = np.asarray(frames)
@@ -302,7 +302,7 @@ def solve_robust(problem: IKProblem, u0, frames):
     u, cost = u.reshape(S, frames.size, -1), cost.reshape(S, frames.size)
     pick = np.arange(frames.size)
     best = np.argmin(cost, axis=0)
-    u, cost, _ = solve_batch(problem, u[best, pick], frames)
+    u, cost, _ = solve_batch(problem, u[best, pick], frames, tolerance=tolerance, max_iterations=max_iterations)
     return canonical_angles(problem, u, frames), cost
 
 
@@ -363,21 +363,22 @@ def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk:
     anchors = np.unique(np.r_[np.arange(0, N, max(1, 4 * stride)), N - 1])
     runs = [anchors[i : i + run] for i in range(0, anchors.size, run)]
     heads = np.array([r[0] for r in runs])
-    u[heads[:1]], cost[heads[:1]] = solve_robust(problem, u0, heads[:1])
+    rough = dict(tolerance=max(tolerance, 1e-4), max_iterations=max_iterations)  # the anchors are polished last
+    u[heads[:1]], cost[heads[:1]] = solve_robust(problem, u0, heads[:1], **rough)
     if heads.size > 1:
         rest = heads[1:]
         start = _root_starts(problem, u[heads[0]], rest, headings=(0.0,))[0]
-        u[rest], cost[rest], _ = solve_batch(problem, start, rest, tolerance=1e-4)
+        u[rest], cost[rest], _ = solve_batch(problem, start, rest, **rough)
         u[rest] = canonical_angles(problem, u[rest], rest)
         poor = rest[_weighted_rms(problem, cost[rest], rest) > POOR_FIT]
         if poor.size:
-            u[poor], cost[poor] = solve_robust(problem, u0, poor)
+            u[poor], cost[poor] = solve_robust(problem, u0, poor, **rough)
     solved[heads] = True
     for step in range(1, run):
         frames = np.array([r[step] for r in runs if len(r) > step], dtype=int)
         previous = np.array([r[step - 1] for r in runs if len(r) > step], dtype=int)
         if frames.size:
-            u[frames], cost[frames], iterations[frames] = solve_batch(problem, u[previous], frames, tolerance=1e-4)
+            u[frames], cost[frames], iterations[frames] = solve_batch(problem, u[previous], frames, **rough)
             solved[frames] = True
     periodic = periodic_coordinates(problem.model, problem)
     u[anchors] = canonical_angles(problem, u[anchors])

@@ -15,22 +15,13 @@ import warnings
 from pathlib import Path
 
 from ..atomic import atomic_write
-from ..calibration.run import run_setup, trial_name
+from ..calibration.run import prepare_trial, run_setup, trial_name
 from ..errors import ConfigError, OsimcalError, OsimcalWarning
 from ..ik import inverse_kinematics, write_ik_outputs
-from ..mocap import lowpass, read_markers
 from ..model import load_model
 from .results import CROSS, FAILED
 
 __all__ = ["run_cross"]
-
-
-def _prepared(path, setup):
-    """The trial as the calibration sees it: rotated lab -> model, low-passed."""
-    trial = read_markers(path, rotate=None if setup.lab_axes in (None, "none") else setup.lab_axes)
-    if setup.filter_cutoff:
-        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, setup.filter_cutoff))
-    return trial
 
 
 def run_cross(setup, outdir=None, progress=None) -> list[Path]:
@@ -70,7 +61,7 @@ def run_cross(setup, outdir=None, progress=None) -> list[Path]:
                 continue  # the calibration's own IK is in <name>/
             say(f"cross: IK of {motion} with the model calibrated on {name}")
             if motion not in prepared:
-                prepared[motion] = _prepared(trial, setup)
+                prepared[motion] = prepare_trial(trial, rotate=setup.lab_axes, filter_hz=setup.filter_cutoff)
             try:
                 result = inverse_kinematics(model, prepared[motion], setup.options.weights, quiet=True)
             except OsimcalError as exc:
