@@ -292,9 +292,25 @@ def canonical_angles(problem: IKProblem, u, frames=None) -> np.ndarray:
 
 
 def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max_iterations: int = 100):
-    """Frames solved without a warm start: every root-fitted start and the plain start solved
-    side by side in one batch, the best kept. Returns (u, cost)."""
+    """Frames solved without a warm start: from the root fitted to its markers, and where that
+    fits poorly, from every root-fitted heading and the plain start. Returns (u, cost)."""
     frames = np.asarray(frames)
+    # Most trials start facing the model's way: try that alone first, and search the other
+    # headings only for the frames it fits poorly.
+    first = _root_starts(problem, u0, frames, headings=(0.0,))[0]
+    u_first, cost_first, _ = solve_batch(problem, first, frames, tolerance=tolerance, max_iterations=max_iterations)
+    good = _weighted_rms(problem, cost_first, frames) < POOR_FIT / 2
+    if good.all():
+        return canonical_angles(problem, u_first, frames), cost_first
+    rest = np.flatnonzero(~good)
+    u_rest, cost_rest = _solve_all_starts(problem, u0, frames[rest], tolerance, max_iterations)
+    better = cost_rest < cost_first[rest]
+    u_first[rest[better]], cost_first[rest[better]] = u_rest[better], cost_rest[better]
+    return canonical_angles(problem, u_first, frames), cost_first
+
+
+def _solve_all_starts(problem: IKProblem, u0, frames, tolerance, max_iterations):
+    """Every root-fitted start and the plain one, side by side; the best finished."""
     starts = _root_starts(problem, u0, frames)  # (S, F, n)
     S = starts.shape[0]
     # A few iterations from every start tell the basins apart; only the best start is finished.
@@ -303,7 +319,7 @@ def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max
     pick = np.arange(frames.size)
     best = np.argmin(cost, axis=0)
     u, cost, _ = solve_batch(problem, u[best, pick], frames, tolerance=tolerance, max_iterations=max_iterations)
-    return canonical_angles(problem, u, frames), cost
+    return u, cost
 
 
 def _rescue(problem: IKProblem, u, cost, solved):
