@@ -285,9 +285,18 @@ def point_jacobian(state: KinematicState, bodies, positions) -> np.ndarray:
     return np.swapaxes(J, -1, -2)
 
 
-def marker_jacobian(model, q):
-    """Marker positions (N, M, 3) and their Jacobian (N, M, 3, n_independent)."""
+def marker_jacobian(model, q, *, chunk: int = 256):
+    """Marker positions (N, M, 3) and their Jacobian (N, M, 3, n_independent).
+
+    Frames are processed `chunk` at a time so the intermediate arrays stay small."""
+    q = _as_frames(model, q)
     bodies, local = _marker_arrays(model)
-    state = kinematic_state(model, q, jacobian=True)
-    x = markers_from_state(state, bodies, local)
-    return x, point_jacobian(state, bodies, x)
+    n_ind = model.independent.size
+    x = np.empty((q.shape[0], len(bodies), 3))
+    J = np.empty((q.shape[0], len(bodies), 3, n_ind))
+    for start in range(0, q.shape[0], chunk):
+        part = slice(start, start + chunk)
+        state = kinematic_state(model, q[part], jacobian=True)
+        x[part] = markers_from_state(state, bodies, local)
+        J[part] = point_jacobian(state, bodies, x[part])
+    return x, J
