@@ -168,6 +168,8 @@ def _cmd_calibrate(args) -> int:
                                     ("bootstrap", args.bootstrap)) if v is not None}
     if args.symmetric:
         overrides["symmetric"] = True
+    if args.per_axis:
+        overrides["per_axis"] = True
     if args.uncertain:
         overrides["uncertain"] = dict(_parse_uncertain(u) for u in args.uncertain)
     if args.weight:
@@ -230,6 +232,7 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--bootstrap", type=int, help="bootstrap resamples for the uncertainty (default 0)")
     p.add_argument("--symmetric", action="store_true", help="left and right segments share a factor")
+    p.add_argument("--per-axis", action="store_true", help="one factor per body axis instead of one per segment")
     p.add_argument("--uncertain", action="append", metavar="MARKER[:AXES]", help="an uncertain marker and its free axes (repeat)")
     p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat)")
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers")

@@ -49,6 +49,7 @@ class CalibrationOptions:
     tied: tuple = ()  # body names forced to follow their parent
     joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
     polish_frames: int = 100  # after convergence, one last stage on this many evenly spaced frames (0: none)
+    per_axis: bool = False  # one factor per body axis (x, y, z) instead of one per segment
 
 
 @dataclass
@@ -123,7 +124,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     if not tracked:
         raise ConfigError("no model marker appears in the trials")
     params = build_parameters(model, tracked, uncertain=options.uncertain, follow_parent=options.follow_parent,
-                              symmetric=options.symmetric, tied=options.tied)
+                              symmetric=options.symmetric, tied=options.tied, per_axis=options.per_axis)
     if params.n == 0:
         raise ConfigError("nothing to calibrate: no segment factor is free and no marker is uncertain")
     w = np.zeros(len(names))
@@ -131,11 +132,12 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     theta = np.r_[np.ones(params.n_factors), np.zeros(len(params.displacements))]
 
     def geometry_of(theta):
+        """(factors (B,), or (B, 3) per axis; displacements (M, 3)) of a parameter vector."""
         kappa, d = params.split(theta)
         T = params.tie_matrix()
         driven = T.sum(axis=1) > 0
-        k = k_base * np.where(driven, T @ kappa, 1.0)
-        return k, d
+        k = (np.repeat(k_base, 3) * np.where(driven, T @ kappa, 1.0)).reshape(-1, 3)
+        return (k if params.per_axis else k[:, 0]), d
 
     k, d = geometry_of(theta)
     current = scaled_model(model, k, d)
@@ -174,10 +176,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     labels = [f"factor:{n}" for n in params.factor_names()]
     weak = [name for name in undetermined(probe, theta, labels + [""] * len(params.displacements)) if name.startswith("factor:")]
     if weak:
-        bodies = {model.bodies[b].name for i, grp in enumerate(params.groups) if f"factor:{params.factor_names()[i]}" in weak for b in grp}
+        weak_groups = {name[len("factor:"):].rsplit(".", 1)[0] if params.per_axis else name[len("factor:"):] for name in weak}
+        bodies = {model.bodies[b].name for grp, gname in zip(params.groups, params.group_names()) if gname in weak_groups for b in grp}
         notes.append("segment factors the motion does not determine, tied to their parent: " + ", ".join(sorted(bodies)))
         params = build_parameters(model, tracked, uncertain=options.uncertain, follow_parent=options.follow_parent,
-                                  symmetric=options.symmetric, tied=tuple(options.tied) + tuple(bodies))
+                                  symmetric=options.symmetric, tied=tuple(options.tied) + tuple(bodies), per_axis=options.per_axis)
         theta = np.r_[np.ones(params.n_factors), np.zeros(len(params.displacements))]
 
     converged = False
@@ -288,9 +291,14 @@ def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options
                 "ci95": [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]}
 
     length_names = list(segment_lengths(model).keys())
+    def factor_stats(b):
+        if k_samples.ndim == 2:
+            return stats(k_samples[:, b])
+        return {axis: stats(k_samples[:, b, a]) for a, axis in enumerate("xyz")}
+
     return {
         "resamples": int(options.bootstrap),
-        "factors": {model.bodies[b].name: stats(k_samples[:, b]) for b in range(len(model.bodies)) if params.follows[b] >= 0},
+        "factors": {model.bodies[b].name: factor_stats(b) for b in range(len(model.bodies)) if params.follows[b] >= 0},
         "offsets_m": {n: stats(samples[:, params.n_factors + i]) for i, n in enumerate(params.displacement_names())},
         "lengths_m": {n: stats(lengths[:, i]) for i, n in enumerate(length_names)},
     }

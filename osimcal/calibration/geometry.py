@@ -9,9 +9,13 @@ written through `osimcal.scaling` has the same kinematics as the one used here.
 A marker's displacement d_m (metres, in its body's frame, before the scaling) moves its location
 to k_b (l_m + d_m).
 
+Factors may also differ per body axis (k_b = (kx, ky, kz) in the body's frame, OpenSim's
+non-uniform scaling: offsets and marker locations scaled componentwise, translation functions
+by axis . k_parent). Factors are given as (B,) (isotropic) or (B, 3).
+
 For fixed coordinates, marker positions are linear in the factors:
 
-    x_m = A0_m + sum_c k_c A_mc + k_b(m) R_G_b(m) d_m
+    x_m = A0_m + sum_(c, a) k_(c, a) A_(m, c, a) + R_G_b(m) (k_b(m) * d_m)
 
 which `LinearGeometry` evaluates (with its Jacobian) for stage 1 of the calibration.
 """
@@ -27,34 +31,41 @@ from ..kinematics.forward import kinematic_state
 from ..model.functions import LinearFunction, MultiplierFunction
 from ..model.types import GROUND, Frame, Marker, readonly
 
-__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths"]
+__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "per_axis"]
 
 
 def _is_dof(function) -> bool:
     return isinstance(function, LinearFunction) and function.is_identity
 
 
-def _scaled_translation_axes(joint, k_parent: float):
+def per_axis(k, n_bodies: int) -> np.ndarray:
+    """Factors as (B, 3): isotropic (B,) factors repeated on the three axes."""
+    k = np.asarray(k, dtype=float)
+    return np.repeat(k[:, None], 3, axis=1) if k.ndim == 1 else k.reshape(n_bodies, 3)
+
+
+def _scaled_translation_axes(joint, s_parent):
     axes = []
     for ax in joint.axes:
-        if ax.kind == "translation" and not _is_dof(ax.function) and k_parent != 1.0:
+        scale = float(ax.axis @ s_parent)
+        if ax.kind == "translation" and not _is_dof(ax.function) and scale != 1.0:
             if isinstance(ax.function, MultiplierFunction):
-                function = MultiplierFunction(ax.function.function, ax.function.scale * k_parent)
+                function = MultiplierFunction(ax.function.function, ax.function.scale * scale)
             else:
-                function = MultiplierFunction(ax.function, k_parent)
+                function = MultiplierFunction(ax.function, scale)
             ax = dataclasses.replace(ax, function=function)
         axes.append(ax)
     return tuple(axes)
 
 
 def scaled_model(model, k, d=None):
-    """The model with segment factors k (n_bodies,) and marker displacements d (n_markers, 3).
+    """The model with segment factors k ((B,) or (B, 3)) and marker displacements d (M, 3).
 
     The returned model shares the source's XML document (it is for kinematics only; write
     calibrated models through `osimcal.calibration.output`).
     """
-    k = np.asarray(k, dtype=float)
-    factor = lambda b: 1.0 if b == GROUND else float(k[b])  # noqa: E731
+    k = per_axis(k, len(model.bodies))
+    factor = lambda b: np.ones(3) if b == GROUND else k[b]  # noqa: E731
     joints = []
     for joint in model.joints:
         X_P_F = np.array(joint.X_P_F)
@@ -70,8 +81,7 @@ def scaled_model(model, k, d=None):
         frames[path] = Frame(f.path, f.body, readonly(X))
     markers = []
     for i, m in enumerate(model.markers):
-        s = factor(m.body)
-        in_body = s * (m.location_in_body + (0.0 if d is None else d[i]))
+        in_body = factor(m.body) * (m.location_in_body + (0.0 if d is None else d[i]))
         X = frames[m.frame].X_B_F
         location = X[:3, :3].T @ (in_body - X[:3, 3])
         markers.append(Marker(m.name, m.frame, m.body, readonly(location), readonly(in_body), m.fixed, m.line))
@@ -83,9 +93,9 @@ def scaled_model(model, k, d=None):
 class LinearGeometry:
     """Marker positions of fixed poses as a linear function of the segment factors.
 
-    A0 : (F, M, 3) the part no factor scales; A : (F, M, 3, B) the part each body's factor
-    scales (including the marker's own reference location); R : (F, M, 3, 3) the rotation of
-    each marker's body in ground (a displacement d moves the marker by k_b R d).
+    A0 : (F, M, 3) the part no factor scales; A : (F, M, 3, B, 3) the part each body's factor
+    on each of its axes scales (including the marker's own reference location); R : (F, M, 3, 3)
+    the rotation of each marker's body in ground (a displacement d moves the marker by R (k_b * d)).
     """
 
     A0: np.ndarray
@@ -94,9 +104,10 @@ class LinearGeometry:
     marker_bodies: np.ndarray
 
     def positions(self, k, d) -> np.ndarray:
-        """(F, M, 3) for factors k (B,) and displacements d (M, 3)."""
-        kb = k[self.marker_bodies]
-        return self.A0 + self.A @ k + kb[None, :, None] * np.einsum("fmij,mj->fmi", self.R, d)
+        """(F, M, 3) for factors k ((B,) or (B, 3)) and displacements d (M, 3)."""
+        k = per_axis(k, self.A.shape[3])
+        kb = np.where(self.marker_bodies[:, None] >= 0, k[self.marker_bodies], 1.0)
+        return self.A0 + np.einsum("fmiba,ba->fmi", self.A, k) + np.einsum("fmij,mj->fmi", self.R, kb * d)
 
 
 def linear_geometry(model, q) -> LinearGeometry:
@@ -105,13 +116,13 @@ def linear_geometry(model, q) -> LinearGeometry:
     q = state.q
     F, B, M = q.shape[0], len(model.bodies), len(model.markers)
     R, p = state.R, state.p  # ground last
-    # Per body: the pieces of its origin's position, by which factor scales them (-1: none).
-    origin_A = np.zeros((F, B + 1, 3, B))
+    # Per body: the pieces of its origin's position, by which body axis factor scales them.
+    origin_A = np.zeros((F, B + 1, 3, B, 3))
     origin_0 = np.zeros((F, B + 1, 3))
     for b, joint in enumerate(model.joints):
         P = joint.parent
         R_G_F = R[:, P] @ joint.X_P_F[:3, :3]
-        scaled = np.einsum("fij,j->fi", R[:, P], joint.X_P_F[:3, 3])
+        scaled = R[:, P] * joint.X_P_F[:3, 3]  # (F, 3, 3): column a is the piece axis a scales
         unscaled = np.zeros((F, 3))
         for ax in joint.axes:
             if ax.kind != "translation":
@@ -122,26 +133,28 @@ def linear_geometry(model, q) -> LinearGeometry:
             if _is_dof(ax.function):
                 unscaled += piece
             else:
-                scaled += piece
+                scaled = scaled + piece[:, :, None] * ax.axis  # scaled by axis . k_parent
         if joint.ellipsoid_radii is not None:
             raise NotImplementedError(f"joint '{joint.name}': calibration of EllipsoidJoint offsets is not supported")
-        child_piece = -np.einsum("fij,j->fi", R[:, b], joint.X_B_M[:3, 3])
+        child_piece = -(R[:, b] * joint.X_B_M[:3, 3])  # (F, 3, 3)
         origin_A[:, b] = origin_A[:, P]
         origin_0[:, b] = origin_0[:, P] + unscaled
         if P != GROUND:
-            origin_A[:, b, :, P] += scaled
+            origin_A[:, b, :, P, :] += scaled
         else:
-            origin_0[:, b] += scaled
-        origin_A[:, b, :, b] += child_piece
+            origin_0[:, b] += scaled.sum(axis=2)
+        origin_A[:, b, :, b, :] += child_piece
     bodies = np.array([m.body for m in model.markers], dtype=int)
     local = np.array([m.location_in_body for m in model.markers]).reshape(M, 3)
     A = origin_A[:, bodies].copy()
     A0 = origin_0[:, bodies].copy()
-    own = np.einsum("fmij,mj->fmi", R[:, bodies], local)
-    on_body = bodies != GROUND
-    A[:, np.flatnonzero(on_body), :, bodies[on_body]] += own[:, on_body].transpose(1, 0, 2)
-    A0[:, ~on_body] += own[:, ~on_body]
-    check = A0 + A.sum(axis=3)
+    own = R[:, bodies] * local[None, :, None, :]  # (F, M, 3, 3)
+    for m in range(M):
+        if bodies[m] != GROUND:
+            A[:, m, :, bodies[m], :] += own[:, m]
+        else:
+            A0[:, m] += own[:, m].sum(axis=2)
+    check = A0 + A.sum(axis=(3, 4))
     expected = np.einsum("fmij,mj->fmi", R[:, bodies], local) + p[:, bodies]
     if not np.allclose(check, expected, atol=1e-9):
         raise AssertionError("internal: linear geometry does not reproduce the forward kinematics")
@@ -150,12 +163,14 @@ def linear_geometry(model, q) -> LinearGeometry:
 
 def segment_lengths(model, k=None) -> dict:
     """Distances (m) between each body's proximal joint centre and its child joints' centres
-    in the default pose of the translation functions, times the body's factor.
+    in the default pose of the translation functions, scaled by the body's factors
+    (componentwise in the body's frame for per-axis factors).
 
     Keys are 'parent->child' body names.
     """
     out = {}
     q0 = model.default_q
+    k = np.ones((len(model.bodies), 3)) if k is None else per_axis(k, len(model.bodies))
     for joint in model.joints:
         P = joint.parent
         if P == GROUND:
@@ -163,8 +178,7 @@ def segment_lengths(model, k=None) -> dict:
         parent_joint = model.joints[model.bodies[P].joint]
         proximal = parent_joint.X_B_M[:3, 3]
         distal = joint.X_P_F[:3, 3] + joint.X_P_F[:3, :3] @ _translation_at(joint, q0)
-        scale = 1.0 if k is None else float(k[P])
-        out[f"{model.bodies[P].name}->{model.bodies[joint.child].name}"] = scale * float(np.linalg.norm(distal - proximal))
+        out[f"{model.bodies[P].name}->{model.bodies[joint.child].name}"] = float(np.linalg.norm(k[P] * (distal - proximal)))
     return out
 
 

@@ -21,6 +21,12 @@ from .calibrate import CalibrationResult
 __all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
 
 
+def _factor(value):
+    """A body's factor as JSON/scale_model want it: a number, or [x, y, z] per axis."""
+    value = np.asarray(value, dtype=float)
+    return float(value) if value.ndim == 0 else [float(v) for v in value]
+
+
 def _fmt(values) -> str:
     return " ".join(repr(float(v)) for v in values)
 
@@ -32,7 +38,7 @@ def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_
     from ..scaling.rules import scale_model
 
     generic = result.generic
-    factors = {b.name: float(result.factors[i]) for i, b in enumerate(generic.bodies)}
+    factors = {b.name: _factor(result.factors[i]) for i, b in enumerate(generic.bodies)}
     scaled = scale_model(generic, factors, mass=mass, preserve_mass_distribution=preserve_mass_distribution)
     tree = scaled.document
     root = tree.getroot()
@@ -70,7 +76,7 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
         "converged": result.converged,
         "iterations": result.history,
         "frames_used": [{"trial": t, "frame": f, "time_s": s} for t, f, s in result.frames_used],
-        "factors": {b.name: float(result.factors[i]) for i, b in enumerate(model.bodies)},
+        "factors": {b.name: _factor(result.factors[i]) for i, b in enumerate(model.bodies)},
         "segment_lengths_m": result.lengths,
         "generic_segment_lengths_m": result.generic_lengths,
         "marker_offsets": offsets,

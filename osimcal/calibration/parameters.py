@@ -34,9 +34,10 @@ def mirror_name(name: str) -> str | None:
 class Parameters:
     """Parameter layout.
 
-    groups : per factor parameter, the body indices it scales.
-    follows : (B,) for each body the factor parameter driving it, or -1 (factor fixed at 1).
+    groups : per factor group, the body indices it scales.
+    follows : (B,) for each body the factor group driving it, or -1 (factor fixed at 1).
     displacements : (D, 2) (marker index, axis 0..2) of each displacement parameter.
+    per_axis : one factor per group and body axis (x, y, z) instead of one per group.
     """
 
     groups: tuple
@@ -44,27 +45,34 @@ class Parameters:
     displacements: np.ndarray
     body_names: tuple
     marker_names: tuple
+    per_axis: bool = False
 
     @property
     def n_factors(self) -> int:
-        return len(self.groups)
+        return len(self.groups) * (3 if self.per_axis else 1)
 
     @property
     def n(self) -> int:
         return self.n_factors + len(self.displacements)
 
-    def factor_names(self) -> list[str]:
+    def group_names(self) -> list[str]:
         return ["+".join(self.body_names[b] for b in g) for g in self.groups]
+
+    def factor_names(self) -> list[str]:
+        names = self.group_names()
+        return [f"{n}.{a}" for n in names for a in AXES] if self.per_axis else names
 
     def displacement_names(self) -> list[str]:
         return [f"{self.marker_names[m]}.{AXES[a]}" for m, a in self.displacements]
 
     def tie_matrix(self) -> np.ndarray:
-        """T (B, n_factors): k = T @ kappa (bodies following no parameter keep k = 1 -> base)."""
-        T = np.zeros((len(self.body_names), self.n_factors))
+        """T (3B, n_factors): the factor of body b on axis a is row 3b + a of T @ kappa (a row
+        of zeros: no parameter drives it, it keeps the base factor)."""
+        T = np.zeros((3 * len(self.body_names), self.n_factors))
         for b, g in enumerate(self.follows):
             if g >= 0:
-                T[b, g] = 1.0
+                for a in range(3):
+                    T[3 * b + a, 3 * g + a if self.per_axis else g] = 1.0
         return T
 
     def split(self, theta):
@@ -88,7 +96,7 @@ def _moves_markers(model, tracked_bodies: set) -> set:
 
 
 def build_parameters(model, tracked: list[int], *, uncertain=None, follow_parent=True, symmetric=False,
-                     tied=()) -> Parameters:
+                     tied=(), per_axis: bool = False) -> Parameters:
     """Parameter layout for a model and its tracked markers (indices into model.markers).
 
     uncertain : {marker name: axes string such as "xz"}; None means every tracked marker whose
@@ -142,4 +150,4 @@ def build_parameters(model, tracked: list[int], *, uncertain=None, follow_parent
             if letter in chosen.get(names[m], ""):
                 displacements.append((m, a))
     return Parameters(groups, follows, np.array(displacements, dtype=int).reshape(-1, 2),
-                      tuple(model.body_names), tuple(names))
+                      tuple(model.body_names), tuple(names), per_axis)

@@ -21,7 +21,8 @@ def format_result(result, truth_lengths: dict | None = None) -> str:
                      f"mean RMS {1000 * np.nanmean(r.rms[ok]):.2f} mm" + (f", {int(r.failed.sum())} failed frames" if r.failed.any() else ""))
     lines.append("segment factors (relative to the generic model):")
     for i, b in enumerate(result.generic.bodies):
-        lines.append(f"  {b.name:<20} {result.factors[i]:.4f}")
+        value = np.atleast_1d(result.factors[i])
+        lines.append(f"  {b.name:<20} " + " ".join(f"{v:.4f}" for v in value))
     lines.append("segment lengths (joint centre to joint centre):")
     intervals = result.uncertainty.get("lengths_m", {})
     for name, value in result.lengths.items():

@@ -55,6 +55,7 @@ _OPTION_FIELDS = [
     ("static_frames", "static_frames", int, "Frames of the static trial used in each geometric stage."),
     ("static_use", "static_use", str, "Frames of the geometric stage from: static | dynamic | both."),
     ("tied_bodies", "tied", "names", "Bodies forced to follow their parent's factor."),
+    ("per_axis", "per_axis", "bool", "One factor per body axis (x, y, z, OpenSim's non-uniform scaling) instead of one per segment."),
 ]
 
 

@@ -30,7 +30,8 @@ __all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_ja
 class Stage1Problem:
     """geometry : LinearGeometry of the frames; targets (F, M, 3) with NaN where missing;
     weights (M,) marker weights (0 for untracked); k_base (B,) factors the parameters multiply;
-    T (B, P) tie matrix; displacements (D, 2); bounds of kappa and d; regularisation mu."""
+    T (3B, P) tie matrix (row 3b + a: body b's factor on axis a); displacements (D, 2); bounds
+    of kappa and d; regularisation mu."""
 
     geometry: LinearGeometry
     targets: np.ndarray
@@ -47,9 +48,13 @@ class Stage1Problem:
         return self.T.shape[1]
 
     def factors(self, kappa) -> np.ndarray:
-        """Body factors k (B,) = k_base * (T kappa, or 1 for bodies no parameter drives)."""
+        """Body factors k (B, 3) = k_base * (T kappa, or 1 where no parameter drives)."""
         driven = self.T.sum(axis=1) > 0
-        return self.k_base * np.where(driven, self.T @ kappa, 1.0)
+        return (np.repeat(self.k_base, 3) * np.where(driven, self.T @ kappa, 1.0)).reshape(-1, 3)
+
+    def factor_slopes(self) -> np.ndarray:
+        """d k / d kappa, (B, 3, P)."""
+        return (np.repeat(self.k_base, 3)[:, None] * self.T).reshape(-1, 3, self.T.shape[1])
 
     def displacement_field(self, delta) -> np.ndarray:
         d = np.zeros((self.targets.shape[1], 3))
@@ -80,16 +85,17 @@ def marker_parameter_jacobian(theta, problem: Stage1Problem, present, sw) -> np.
     P = problem.n_factors
     F, M = problem.targets.shape[:2]
     d = problem.displacement_field(theta[P:])
-    k = problem.factors(theta[:P])
-    driven = problem.T.sum(axis=1) > 0
-    dk = problem.k_base[:, None] * problem.T * driven[:, None]  # d k_b / d kappa_p  (B, P)
-    Rd = np.einsum("fmij,mj->fmi", g.R, d)
-    J_k = np.einsum("fmib,bp->fmip", g.A, dk) + Rd[..., None] * dk[g.marker_bodies][None, :, None, :]
+    k = problem.factors(theta[:P])  # (B, 3)
+    dk = problem.factor_slopes()  # (B, 3, P)
+    on_body = g.marker_bodies >= 0
+    dk_m = np.where(on_body[:, None, None], dk[g.marker_bodies], 0.0)  # (M, 3, P)
+    J_k = np.einsum("fmiba,bap->fmip", g.A, dk) + np.einsum("fmia,ma,map->fmip", g.R, d, dk_m)
     D = len(problem.displacements)
     J_d = np.zeros((F, M, 3, D))
     if D:
         m, a = problem.displacements[:, 0], problem.displacements[:, 1]
-        J_d[:, m, :, np.arange(D)] = k[g.marker_bodies[m]][:, None, None] * g.R[:, m, :, a]  # (D, F, 3)
+        k_m = np.where(on_body[m], k[g.marker_bodies[m], a], 1.0)
+        J_d[:, m, :, np.arange(D)] = k_m[:, None, None] * g.R[:, m, :, a]  # (D, F, 3)
     return np.concatenate([J_k, J_d], axis=3) * (sw * present)[..., None, None]
 
 

@@ -168,3 +168,22 @@ def test_walk_ik_after_calibration_is_better_than_before(gait, real_case):
     before = inverse_kinematics(gait, walk, setup.tasks.marker_weights, start=0.5, end=2.5, quiet=True)
     after = inverse_kinematics(result.model, walk, setup.tasks.marker_weights, start=0.5, end=2.5, quiet=True)
     assert np.mean(after.rms) < 0.7 * np.mean(before.rms)
+
+
+def test_per_axis_factors_write_a_model_opensim_agrees_with(osim, gait, tmp_path):
+    """Per-axis factors go through OpenSim's non-uniform scaling rules: OpenSim's markers on the
+    written model equal the calibration's own kinematics."""
+    from osimcal.calibration import write_calibration
+    from tests.builders import OpenSimOracle
+
+    subject = make_subject(gait, seed=5, ties=GAIT_TIES, n=120)
+    result = _quiet_calibrate(gait, {"trial": subject.trial}, options=CalibrationOptions(per_axis=True, max_iterations=2))
+    assert result.factors.shape == (len(gait.bodies), 3)
+    assert np.ptp(result.factors, axis=1).max() > 1e-4  # the axes really differ
+    write_calibration(result, tmp_path)
+    oracle = OpenSimOracle(osim, tmp_path / "gait2392_simbody_calibrated.osim")
+    q = result.ik["trial"].q[[0, 60]]
+    ours = result.model.marker_positions(q)
+    for row in range(2):
+        oracle.pose(dict(zip(gait.coordinate_names, q[row])))
+        np.testing.assert_allclose(oracle.marker_positions(gait.marker_names), ours[row], atol=1e-9)

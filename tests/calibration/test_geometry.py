@@ -34,6 +34,9 @@ def test_linear_geometry_reproduces_scaled_kinematics(shared, case, name, marker
     np.testing.assert_allclose(linear_geometry(model, q).positions(k, d), expected, atol=1e-12)
     # and the factors really change the kinematics
     assert np.abs(expected - model.marker_positions(q)).max() > 1e-3
+    # per-axis factors (B, 3)
+    k3 = rng.uniform(0.85, 1.15, (len(model.bodies), 3))
+    np.testing.assert_allclose(linear_geometry(model, q).positions(k3, d), scaled_model(model, k3, d).marker_positions(q), atol=1e-12)
 
 
 def _problem(model, q, targets, params):
@@ -41,11 +44,13 @@ def _problem(model, q, targets, params):
                          params.tie_matrix(), params.displacements, (0.8, 1.2), 0.05, 1e-3)
 
 
+@pytest.mark.parametrize("per_axis", [False, True])
 @pytest.mark.parametrize("case,name,markers", MODELS)
-def test_stage1_jacobian_matches_finite_differences(shared, case, name, markers):
+def test_stage1_jacobian_matches_finite_differences(shared, case, name, markers, per_axis):
     model = _load(shared, case, name, markers)
     q = random_poses(model, 4, seed=3)
-    params = build_parameters(model, list(range(len(model.markers))), uncertain={m: "xyz" for m in model.marker_names}, symmetric=True)
+    params = build_parameters(model, list(range(len(model.markers))), uncertain={m: "xyz" for m in model.marker_names},
+                              symmetric=True, per_axis=per_axis)
     targets = model.marker_positions(q) + 0.01
     targets[1, 0] = np.nan
     problem = _problem(model, q, targets, params)
