@@ -1,6 +1,6 @@
 """Peak memory and time of `osimcal convert` on a long generated trial (not part of the test suite).
 
-Usage: python bench/convert_memory.py [--frames 100000] [--markers 100] [--dir /tmp/osimcal_bench]
+Usage: python bench/convert_memory.py [--frames 100000] [--markers 100] [--dir DIR]
 
 Writes a random-walk .trc (mm, some gaps), then converts it in fresh subprocesses and prints the
 peak resident memory (ru_maxrss) and wall time of: importing osimcal.mocap only (baseline),

@@ -84,7 +84,7 @@ GIRDLE_MASS_FRACTION = (0.0152 + 0.00327) * 0.542  # scapula + clavicle of the b
 FOREARM_ULNA_SHARE = 1.105 / (1.105 + 0.234)  # ulna : radius masses of Holzbaur's model (S4)
 
 # =================================================================================================
-# 2. Source data (metres, donor size, source frames). Numbers from /work/shared/reference.
+# 2. Source data (metres, donor size, source frames). Numbers from ../shared/reference.
 # =================================================================================================
 # Klein Horsman 2007 (TLEM 1), right leg, TLEM scan frame: origin right hip centre, x anterior,
 # y superior, z right. S1 = the paper's tables (horsman07), S2 = AnyBody AMMR TLEM 1.1.
