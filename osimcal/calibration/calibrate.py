@@ -1,16 +1,21 @@
 """The calibration loop (Muller, Germain, Pontonnier & Dumont, ISBS 2015).
 
-Start from the uniformly scaled model and an IK of every trial; then repeat
-  (1) with the joint coordinates of a subset of frames fixed, optimise the segment factors and
-      the uncertain markers' local positions (`stage1`);
-  (2) redo the IK of every frame with the new geometry (warm-started);
-until the mean marker distance changes by less than `tolerance` (5 %) between iterations.
+Start from the uniformly scaled model and an IK of a subset of frames (random, even, or the
+most diverse marker clouds); then repeat
+  (1) with the joint coordinates of those frames fixed, optimise the segment factors and the
+      uncertain markers' local positions (`stage1`; from the second iteration on, the frames'
+      poses are refined together with the geometry, `joint`);
+  (2) redo the IK of those frames with the new geometry (warm-started);
+until their mean marker distance changes by less than `tolerance` (5 %) between iterations.
+Then every frame of every trial is solved with the calibrated geometry, a last geometric stage
+runs over evenly spread frames (`polish_frames`), and the final IK is written.
 Afterwards the geometric stage is repeated on bootstrap resamples of the frames, at the
 converged coordinates, to give every factor, length and offset a spread and a 95 % interval.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass, field
 
@@ -18,6 +23,8 @@ import numpy as np
 
 from ..errors import ConfigError, OsimcalWarning
 from ..ik import inverse_kinematics
+from ..ik.run import MIN_MARKERS, build_problem
+from ..ik.solver import marker_errors, solve_batch, solve_robust
 from .geometry import linear_geometry, scaled_model, segment_lengths
 from .joint import solve_joint
 from .parameters import build_parameters
@@ -139,40 +146,54 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
         k = (np.repeat(k_base, 3) * np.where(driven, T @ kappa, 1.0)).reshape(-1, 3)
         return (k if params.per_axis else k[:, 0]), d
 
-    k, d = geometry_of(theta)
-    current = scaled_model(model, k, d)
-    say(f"iteration 0: IK of {len(trials)} trial(s) with the uniformly scaled model (factor {uniform_factor:.4f})")
-    ik = _run_ik(current, trials, weights)
-    error = _mean_error(ik.values())
-    history = [{"iteration": 0, "mean_error_m": error, "criterion": None, "factors": k.tolist()}]
-    say(f"iteration 0: mean marker distance {1000 * error:.2f} mm")
-
-    # Candidate frames of the geometric stage: (trial, frame) pairs with an IK that did not fail.
+    trial_names = list(trials)
+    # Candidate frames of the geometric stage: (trial, frame) pairs with enough tracked markers.
     pools = []
-    for t_i, (name, r) in enumerate(ik.items()):
+    for t_i, name in enumerate(trial_names):
         is_static = name == static
         if (options.static_use == "static" and not is_static) or (options.static_use == "dynamic" and is_static and len(trials) > 1):
             continue
-        frames = np.flatnonzero(~r.failed)
+        cloud = _targets_all(trials[name], names)[:, tracked]  # (N, K, 3)
+        frames = np.flatnonzero((~np.isnan(cloud[..., 0])).sum(axis=1) >= MIN_MARKERS)
         pools.append((t_i, name, frames, options.static_frames if is_static else options.frames))
-    trial_names = list(trials)
+    if not any(p[2].size for p in pools):
+        raise ConfigError(f"every frame of every trial failed IK: none has {MIN_MARKERS} tracked markers")
     chosen = []
     for t_i, name, frames, count in pools:
         cand = np.column_stack([np.full(frames.size, t_i), frames])
-        pick = choose_frames(cand, count, options.subset, options.seed + t_i, ik[name].q[frames])
+        cloud = _targets_all(trials[name], names)[frames][:, tracked].reshape(frames.size, -1)
+        gaps = np.isnan(cloud)
+        means = np.where(gaps, 0.0, cloud).sum(axis=0) / np.maximum((~gaps).sum(axis=0), 1)
+        cloud = np.where(gaps, means, cloud)  # k-means ("diverse") needs no gaps: a gap takes its column's mean
+        pick = choose_frames(cand, count, options.subset, options.seed + t_i, cloud)
         chosen.append(cand[pick])
-    chosen = np.concatenate(chosen) if chosen else np.zeros((0, 2), int)
-    if chosen.shape[0] == 0:
-        raise ConfigError("no usable frame for the geometric stage")
+    chosen = np.concatenate(chosen)
 
-    def stage_problem(frames_pairs):
-        q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in frames_pairs])
+    def stage_problem(frames_pairs, q):
         targets = np.concatenate([_targets(trials[trial_names[t]], names, f) for t, f in frames_pairs])
         return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
                              options.factor_bounds, options.max_displacement, options.regularisation)
 
+    def subset_ik(geometry_model, pairs, q_start=None):
+        """IK of the chosen frames only (as the paper's loop does): coordinates and distances."""
+        q_out = np.zeros((len(pairs), len(model.coordinates)))
+        errors = []
+        for t in np.unique(pairs[:, 0]):
+            rows = np.flatnonzero(pairs[:, 0] == t)
+            q_out[rows], e = _frames_ik(geometry_model, trials[trial_names[t]], pairs[rows, 1], weights,
+                                        None if q_start is None else q_start[rows])
+            errors.append(e[~np.isnan(e)])
+        return q_out, float(np.concatenate(errors).mean())
+
+    k, d = geometry_of(theta)
+    current = scaled_model(model, k, d)
+    say(f"iteration 0: IK of {len(chosen)} calibration frames with the uniformly scaled model (factor {uniform_factor:.4f})")
+    q_sub, error = subset_ik(current, chosen)
+    history = [{"iteration": 0, "mean_error_m": error, "criterion": None, "factors": k.tolist()}]
+    say(f"iteration 0: mean marker distance {1000 * error:.2f} mm")
+
     # Segments whose factor the frames cannot determine follow their parent (said, not hidden).
-    probe = stage_problem(chosen)
+    probe = stage_problem(chosen, q_sub)
     labels = [f"factor:{n}" for n in params.factor_names()]
     weak = [name for name in undetermined(probe, theta, labels + [""] * len(params.displacements)) if name.startswith("factor:")]
     if weak:
@@ -189,20 +210,15 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     lower = np.array([model.coordinates[i].range[0] if model.coordinates[i].clamped else -np.inf for i in ind])
     upper = np.array([model.coordinates[i].range[1] if model.coordinates[i].clamped else np.inf for i in ind])
     for g in range(1, options.max_iterations + 1):
-        problem = stage_problem(chosen)
-        initial = {name: np.array(r.q) for name, r in ik.items()}
+        problem = stage_problem(chosen, q_sub)
         if options.joint and g > 1:
             # (the first stage starts far away, where the fixed-pose stage is better behaved)
-            q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in chosen])
             theta, q_sub, _ = solve_joint(problem, theta, model, q_sub, free=free, lower=lower, upper=upper)
-            for row, (t, f) in enumerate(chosen):
-                initial[trial_names[t]][f] = q_sub[row]
         else:
             theta, _ = solve_stage1(problem, theta)
         k, d = geometry_of(theta)
         current = scaled_model(model, k, d)
-        ik = _run_ik(current, trials, weights, initial=initial)
-        new_error = _mean_error(ik.values())
+        q_sub, new_error = subset_ik(current, chosen, q_sub)
         criterion = abs(new_error - error) / error
         history.append({"iteration": g, "mean_error_m": new_error, "criterion": criterion, "factors": k.tolist()})
         say(f"iteration {g}: mean marker distance {1000 * new_error:.2f} mm (change {100 * criterion:.1f} %)")
@@ -212,32 +228,34 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             break
     if not converged:
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
-    if not (options.polish_frames > 0 and options.joint):
-        ik = _run_ik(current, trials, weights, initial={name: r.q for name, r in ik.items()}, tolerance=1e-6)
+    say(f"IK of every frame of {len(trials)} trial(s) with the calibrated geometry")
+    ik = _run_ik(current, trials, weights, tolerance=1e-6)
     if options.polish_frames > 0 and options.joint:
         # One last geometric stage over many frames (evenly spread over every pool), then IK:
         # the random subset only speeds the iterations up; the final geometry uses more data.
         pairs = []
         for t_i, name, frames, count in pools:
-            share = max(count, int(round(options.polish_frames * frames.size / max(1, sum(p[2].size for p in pools)))))
-            pick = choose_frames(np.column_stack([np.full(frames.size, t_i), frames]), share, "even", options.seed)
-            pairs.append(np.column_stack([np.full(pick.size, t_i), frames[pick]]))
+            usable = np.intersect1d(frames, np.flatnonzero(~ik[name].failed))
+            share = max(count, int(round(options.polish_frames * usable.size / max(1, sum(p[2].size for p in pools)))))
+            pick = choose_frames(np.column_stack([np.full(usable.size, t_i), usable]), share, "even", options.seed)
+            pairs.append(np.column_stack([np.full(pick.size, t_i), usable[pick]]))
         pairs = np.concatenate(pairs)
-        q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
-        theta, q_sub, _ = solve_joint(stage_problem(pairs), theta, model, q_sub, free=free, lower=lower, upper=upper,
-                                      max_iterations=40)
+        q_polish = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
+        theta, q_polish, _ = solve_joint(stage_problem(pairs, q_polish), theta, model, q_polish, free=free, lower=lower,
+                                         upper=upper, max_iterations=60, min_decrease=1e-8)
         initial = {name: np.array(r.q) for name, r in ik.items()}
         for row, (t, f) in enumerate(pairs):
-            initial[trial_names[t]][f] = q_sub[row]
+            initial[trial_names[t]][f] = q_polish[row]
         k, d = geometry_of(theta)
         current = scaled_model(model, k, d)
         ik = _run_ik(current, trials, weights, initial=initial, tolerance=1e-6)
-        error = _mean_error(ik.values())
-        history.append({"iteration": "polish", "mean_error_m": error, "criterion": None, "factors": k.tolist(),
-                        "frames": int(pairs.shape[0])})
-        say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * error:.2f} mm")
+        history.append({"iteration": "polish", "mean_error_m": _mean_error(ik.values()), "criterion": None,
+                        "factors": k.tolist(), "frames": int(pairs.shape[0])})
+        say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * history[-1]['mean_error_m']:.2f} mm")
+    _mean_error(ik.values())  # every frame failed: say so
+    q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in chosen])
 
-    final_problem = stage_problem(chosen)
+    final_problem = stage_problem(chosen, q_sub)
     labels = [f"factor:{n}" for n in params.factor_names()] + [f"offset:{n}" for n in params.displacement_names()]
     weak = undetermined(final_problem, theta, labels)
     if weak:
@@ -249,6 +267,30 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     frames_used = [(trial_names[t], int(f), float(trials[trial_names[t]].times[f])) for t, f in chosen]
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used,
                              segment_lengths(model, k), segment_lengths(model, k_base), uncertainty, weak, notes, converged)
+
+
+def _targets_all(trial, names) -> np.ndarray:
+    """(N, M, 3) measured positions of the model's markers in every frame (NaN where absent)."""
+    out = np.full((trial.n_frames, len(names), 3), np.nan)
+    index = {n: i for i, n in enumerate(trial.names)}
+    for m, n in enumerate(names):
+        if n in index:
+            out[:, m] = trial.positions[:, index[n]]
+    return out
+
+
+def _frames_ik(model, trial, frames, weights, initial=None):
+    """IK of some frames of a trial, each on its own (robust start) or from `initial` (F, n):
+    coordinates (F, n_coordinates) and marker distances (F, K) in m."""
+    sub = dataclasses.replace(trial, times=trial.times[frames], positions=trial.positions[frames])
+    problem, _ = build_problem(model, sub, weights)
+    every = np.arange(len(frames))
+    loose = dict(tolerance=ITERATION_TOLERANCE, max_iterations=30)
+    if initial is None:
+        u, _ = solve_robust(problem, problem.base[model.independent], every, **loose)
+    else:
+        u, _, _ = solve_batch(problem, np.asarray(initial)[:, model.independent], every, **loose)
+    return problem.full(u), marker_errors(problem, u)
 
 
 def _targets(trial, names, frame) -> np.ndarray:

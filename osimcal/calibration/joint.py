@@ -42,7 +42,8 @@ def _state(problem, model, theta, u, ind, base):
     return prob, q, k, d, r, present, sw, mu, cost
 
 
-def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper, max_iterations: int = 15):
+def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper, max_iterations: int = 15,
+                min_decrease: float = 1e-5):
     """Joint least squares over theta = [kappa, delta] and the frames' free coordinates.
 
     Parameters
@@ -50,6 +51,7 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
     problem : the stage-1 problem (its geometry is rebuilt at the refined poses).
     q0 : (F, n_coordinates) starting poses; free : (n_independent,) coordinates to refine;
     lower, upper : (n_independent,) bounds of the coordinates.
+    min_decrease : stop when an iteration lowers the cost by less than this fraction.
 
     Returns
     -------
@@ -108,6 +110,6 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         theta, u = theta_new, u_new
         prob, q, k, d, r, present, sw, mu, cost = state
         lam = max(lam / 10.0, 1e-4)  # a floor keeps steps short along nearly free directions
-        if moved < 1e-6 or decrease < 1e-5:
+        if moved < 1e-6 or decrease < min_decrease:
             break
     return theta, q, {"cost": cost, "iterations": iteration}

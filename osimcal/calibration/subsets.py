@@ -4,8 +4,8 @@ Frames are pooled across trials as (trial index, frame index) pairs. Three rules
 - "random": a random subset (without replacement) — the paper's random subset; bootstrap
   resamples for the uncertainty draw with replacement instead;
 - "even": evenly spaced frames;
-- "diverse": the most diverse poses: k-means on the joint coordinates (standardised), and
-  from each cluster the frame nearest its centre.
+- "diverse": the most diverse poses: k-means on the marker clouds (standardised), and from
+  each cluster the frame nearest its centre.
 Deterministic for a given seed.
 """
 
@@ -24,7 +24,8 @@ SUBSET_RULES = ("random", "even", "diverse")
 def choose_frames(candidates: np.ndarray, n: int, rule: str, seed: int, coordinates=None) -> np.ndarray:
     """Indices into `candidates` (C, 2) of the chosen frames (at most n; all when C <= n).
 
-    coordinates : (C, n_coordinates) joint coordinates of the candidates ("diverse" only).
+    coordinates : (C, D) a description of each candidate's pose, e.g. its marker cloud
+        ("diverse" only).
     """
     C = candidates.shape[0]
     if rule not in SUBSET_RULES:
