@@ -252,7 +252,7 @@ def _cmd_convert(args) -> int:
     if suffix in (".c3d", ".trc"):
         from .mocap.convert import convert_trial
 
-        convert_trial(
+        done = convert_trial(
             args.input,
             args.output,
             rotate=args.rotate,
@@ -260,6 +260,9 @@ def _cmd_convert(args) -> int:
             fill_gaps=args.fill_gaps,
             mapping=args.mapping,
         )
+        extra = f", {done.filter_hz:g} Hz low-pass" if done.filter_hz else ""
+        print(f"wrote {done.output}: {done.n_frames} frames, {done.n_markers} markers{extra}"
+              + (f", {done.gaps_filled} gap samples filled" if done.gaps_filled else ""))
         return 0
     if suffix == ".osim":
         from .mesh.export import convert_model, export_scene
