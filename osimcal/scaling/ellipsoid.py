@@ -222,7 +222,7 @@ def _wrap_plane_point(p1p2, r1, r2, m, a, dims, method):
         if s < 1.0:
             mu[best] = _MU_BLEND_MIN + s * (mu[best] - _MU_BLEND_MIN)
     if not hybrid or mu[best] > _MU_BLEND_MIN:
-        c1, sv = t_c1[best], t_sv[best]
+        c1 = t_c1[best]
     if hybrid and mu[best] < _MU_BLEND_MAX:
         mid = r1 + 0.5 * r1r2
         target = mid + _fan(a, dims, r1, r1r2, t_c1[0])
