@@ -13,7 +13,7 @@ import numpy as np
 
 from ..atomic import atomic_write
 from ..ik import write_ik_outputs
-from ..model.parse import model_from_tree
+from ..model.parse import model_element, model_from_tree
 from ..model.xmlutil import child, elements
 from ..model.write import write_model
 from .calibrate import CalibrationResult
@@ -41,8 +41,7 @@ def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_
     factors = {b.name: _factor(result.factors[i]) for i, b in enumerate(generic.bodies)}
     scaled = scale_model(generic, factors, mass=mass, preserve_mass_distribution=preserve_mass_distribution)
     tree = scaled.document
-    root = tree.getroot()
-    model_el = root if root.tag == "Model" else child(root, "Model")
+    model_el = model_element(tree)
     locations = {m.name: m.location for m in result.model.markers}
     for marker in elements(child(child(model_el, "MarkerSet"), "objects")):
         name = marker.get("name")

@@ -13,7 +13,7 @@ from lxml import etree
 
 from ..atomic import atomic_write
 from ..errors import ConfigError, OsimParseError
-from ..model.parse import read_document
+from ..model.parse import document_element
 from ..model.xmlutil import child, describe, elements, text_of
 from .calibrate import CalibrationOptions
 
@@ -85,10 +85,7 @@ def _path(base: Path, text: str | None) -> Path | None:
 def read_setup(path) -> CalibrationSetup:
     """Read a calibration setup file (paths relative to its folder)."""
     path = Path(path)
-    root = read_document(path).getroot()
-    tool = root if root.tag == TOOL else child(root, TOOL)
-    if tool is None:
-        raise OsimParseError(path, f"no <{TOOL}> element: not an osimcal calibration setup", root.sourceline)
+    tool = document_element(path, TOOL, "not an osimcal calibration setup")
     base = path.parent
     values = {}
     for tag, name, kind, _ in _OPTION_FIELDS:

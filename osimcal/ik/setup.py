@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OsimParseError
-from ..model.parse import read_document
+from ..model.parse import document_element
 from ..model.xmlutil import bool_of, child, describe, elements, float_of, text_of
 
 __all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file", "setup_path", "tasks_from_element"]
@@ -85,20 +85,13 @@ def tasks_from_element(element, path) -> TaskSet:
 def read_task_set(path) -> TaskSet:
     """An IKTaskSet file (``<OpenSimDocument><IKTaskSet>``)."""
     path = Path(path)
-    root = read_document(path).getroot()
-    ts = root if root.tag == "IKTaskSet" else child(root, "IKTaskSet")
-    if ts is None:
-        raise OsimParseError(path, "no <IKTaskSet> element", root.sourceline)
-    return tasks_from_element(ts, path)
+    return tasks_from_element(document_element(path, "IKTaskSet", "not an OpenSim IK task set"), path)
 
 
 def read_ik_setup(path) -> IKSetup:
     """Read an OpenSim ``InverseKinematicsTool`` setup file."""
     path = Path(path)
-    root = read_document(path).getroot()
-    tool = root if root.tag == "InverseKinematicsTool" else child(root, "InverseKinematicsTool")
-    if tool is None:
-        raise OsimParseError(path, "no <InverseKinematicsTool> element: not an IK setup file", root.sourceline)
+    tool = document_element(path, "InverseKinematicsTool", "not an IK setup file")
     base = path.parent
     ts = child(tool, "IKTaskSet")
     if ts is not None and ts.get("file"):

@@ -12,8 +12,8 @@ import warnings
 from pathlib import Path
 
 from ..errors import OsimcalError, OsimcalWarning
-from ..model.parse import component_path
-from ..model.xmlutil import child, text_of
+from ..model.parse import component_path, model_element
+from ..model.xmlutil import text_of
 from .vtp import MeshFormatError, read_vtp
 
 __all__ = ["search_dirs", "find_mesh", "find_model_meshes", "require_meshes", "mesh_elements", "load_mesh", "MeshNotFoundError", "MESH_SUFFIXES"]
@@ -103,8 +103,7 @@ def require_meshes(model, search_paths=(), allow_missing: bool = False, mesh_fil
 
 def mesh_elements(tree) -> list:
     """[(owner frame path, <Mesh> element, mesh_file)] of a 4.x document (ground included)."""
-    root = tree.getroot()
-    model_el = root if root.tag == "Model" else child(root, "Model")
+    model_el = model_element(tree)
     out = []
     for mesh in model_el.iter("Mesh"):
         holder = mesh.getparent()

@@ -20,7 +20,7 @@ from .functions import find_function
 from .types import Model
 from .xmlutil import bool_of, child, describe, elements, float_of, floats_of, text_of
 
-__all__ = ["load_model", "model_from_tree", "read_document", "attach_marker_set", "strip_private_attributes", "component_path", "resolve_path"]
+__all__ = ["load_model", "model_from_tree", "read_document", "document_element", "model_element", "attach_marker_set", "strip_private_attributes", "component_path", "resolve_path"]
 
 _SET_DEFAULT_NAMES = {
     "BodySet": "bodyset",
@@ -46,6 +46,23 @@ def read_document(path):
     except etree.XMLSyntaxError as exc:
         line = exc.lineno if exc.lineno else None
         raise OsimParseError(path, f"malformed XML: {exc.msg}", line) from None
+
+
+def document_element(path, tag: str, what: str):
+    """The <tag> element of an OpenSim XML file (its root, or a child of <OpenSimDocument>).
+
+    Raises OsimParseError naming the file and `what` the file was expected to be."""
+    root = read_document(path).getroot()
+    found = root if root.tag == tag else child(root, tag)
+    if found is None:
+        raise OsimParseError(path, f"no <{tag}> element: {what}", root.sourceline)
+    return found
+
+
+def model_element(tree):
+    """The <Model> element of a parsed .osim document (None if it has none)."""
+    root = tree.getroot()
+    return root if root.tag == "Model" else child(root, "Model")
 
 
 def _version(root, path) -> int:
@@ -266,12 +283,8 @@ def attach_marker_set(tree, marker_set_path, version: int) -> None:
     when the model is 4.x.
     """
     marker_set_path = Path(marker_set_path)
-    doc = read_document(marker_set_path)
-    root = doc.getroot()
-    mset = root if root.tag == "MarkerSet" else child(root, "MarkerSet")
-    if mset is None:
-        raise OsimParseError(marker_set_path, "no <MarkerSet> element: not an OpenSim marker-set file", root.sourceline)
-    model_el = tree.getroot() if tree.getroot().tag == "Model" else child(tree.getroot(), "Model")
+    mset = document_element(marker_set_path, "MarkerSet", "not an OpenSim marker-set file")
+    model_el = model_element(tree)
     target = child(model_el, "MarkerSet")
     if target is None:
         target = etree.SubElement(model_el, "MarkerSet", name="markerset")

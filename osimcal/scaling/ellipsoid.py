@@ -207,7 +207,7 @@ def _wrap_plane_point(p1p2, r1, r2, m, a, dims, method):
     t_sv = r1 + t[:, None] * r1r2
     t_c1 = [closest_point(a, t_sv[i], dims, special=i) for i in range(3)]
     best = int(np.argmax(mu))
-    c1, sv, fan_weight = np.zeros(3), np.zeros(3), -np.inf
+    c1, fan_weight = np.zeros(3), -np.inf
     if method == "midpoint":
         return closest_point(a, r1 + 0.5 * (r2 - r1), dims), fan_weight, mu[best], t[best], best
     hybrid = method != "axial"

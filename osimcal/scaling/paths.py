@@ -18,17 +18,11 @@ import numpy as np
 from ..errors import OsimParseError
 from ..kinematics.forward import kinematic_state
 from ..model.functions import Constant, find_function
-from ..model.parse import component_path, resolve_path
+from ..model.parse import component_path, model_element, resolve_path
 from ..model.xmlutil import child, elements, floats_of, text_of
 from . import wrapping
 
 __all__ = ["PathPoint", "ForcePath", "force_paths", "path_lengths", "model_element"]
-
-
-def model_element(tree):
-    """The <Model> element of an .osim document tree."""
-    root = tree.getroot()
-    return root if root.tag == "Model" else child(root, "Model")
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import OsimParseError
 from ..ik.setup import TaskSet, tasks_from_element
 from ..ik.setup import setup_path as _file
-from ..model.parse import read_document
+from ..model.parse import document_element
 from ..model.xmlutil import bool_of, child, describe, elements, float_of, floats_of, text_of
 
 __all__ = ["Measurement", "ScaleSetup", "read_scale_setup", "AXES"]
@@ -89,22 +89,13 @@ def _time_range(el, tag: str, path):
     return values[0], values[1]
 
 
-def _document_element(path, tag: str, what: str):
-    """The <tag> element of an OpenSim document (the root or its child); OsimParseError if none."""
-    root = read_document(path).getroot()
-    found = root if root.tag == tag else child(root, tag)
-    if found is None:
-        raise OsimParseError(path, f"no <{tag}> element: {what}", root.sourceline)
-    return found
-
-
 def _set_element(el, tag: str, base: Path, path):
     """The <tag> child, or the root set of the file it names with a ``file`` attribute."""
     node = child(el, tag)
     external = _file(base, node.get("file")) if node is not None and node.get("file") else None
     if external is None:
         return node, path
-    return _document_element(external, tag, f"not the set {path} names"), external
+    return document_element(external, tag, f"not the set {path} names"), external
 
 
 def _measurements(el, path) -> tuple:
@@ -147,7 +138,7 @@ def _manual(el, path) -> dict:
 def read_scale_setup(path) -> ScaleSetup:
     """Read an OpenSim ScaleTool setup file (OsimParseError naming file and line when malformed)."""
     path = Path(path)
-    tool = _document_element(path, "ScaleTool", "not an OpenSim scale setup file")
+    tool = document_element(path, "ScaleTool", "not an OpenSim scale setup file")
     base = path.parent
     mass = float_of(tool, "mass", -1.0, path)
     if not np.isfinite(mass) or (mass <= 0 and mass != -1.0):

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import OsimParseError
 from ..kinematics.transforms import euler_xyz
-from ..model.parse import component_path
+from ..model.parse import component_path, model_element
 from ..model.types import GROUND
 from ..model.xmlutil import bool_of, child, elements, float_of, floats_of, text_of
 from .geometry import NOWRAP, INSIDE, WRAPPED, MANDATORY, closest_on_line, dist2, intersect_lines, intersect_segment_plane, unit
@@ -83,8 +83,7 @@ def _quadrant(el, path):
 
 def wrap_objects(model) -> dict:
     """{name: WrapObject} of every wrap object on the model's frames."""
-    root = model.document.getroot()
-    model_el = root if root.tag == "Model" else child(root, "Model")
+    model_el = model_element(model.document)
     out = {}
     for wset in model_el.iter("WrapObjectSet"):
         owner = wset.getparent()
