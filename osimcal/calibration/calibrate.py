@@ -147,13 +147,14 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
         return (k if params.per_axis else k[:, 0]), d
 
     trial_names = list(trials)
+    measured = [_targets_all(trials[name], names) for name in trial_names]  # (N, M, 3) per trial
     # Candidate frames of the geometric stage: (trial, frame) pairs with enough tracked markers.
     pools = []
     for t_i, name in enumerate(trial_names):
         is_static = name == static
         if (options.static_use == "static" and not is_static) or (options.static_use == "dynamic" and is_static and len(trials) > 1):
             continue
-        cloud = _targets_all(trials[name], names)[:, tracked]  # (N, K, 3)
+        cloud = measured[t_i][:, tracked]  # (N, K, 3)
         frames = np.flatnonzero((~np.isnan(cloud[..., 0])).sum(axis=1) >= MIN_MARKERS)
         pools.append((t_i, name, frames, options.static_frames if is_static else options.frames))
     if not any(p[2].size for p in pools):
@@ -161,7 +162,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     chosen = []
     for t_i, name, frames, count in pools:
         cand = np.column_stack([np.full(frames.size, t_i), frames])
-        cloud = _targets_all(trials[name], names)[frames][:, tracked].reshape(frames.size, -1)
+        cloud = measured[t_i][frames][:, tracked].reshape(frames.size, -1)
         gaps = np.isnan(cloud)
         means = np.where(gaps, 0.0, cloud).sum(axis=0) / np.maximum((~gaps).sum(axis=0), 1)
         cloud = np.where(gaps, means, cloud)  # k-means ("diverse") needs no gaps: a gap takes its column's mean
@@ -170,7 +171,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     chosen = np.concatenate(chosen)
 
     def stage_problem(frames_pairs, q):
-        targets = np.concatenate([_targets(trials[trial_names[t]], names, f) for t, f in frames_pairs])
+        targets = np.stack([measured[t][f] for t, f in frames_pairs])
         return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
                              options.factor_bounds, options.max_displacement, options.regularisation)
 
@@ -260,7 +261,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     weak = undetermined(final_problem, theta, labels)
     if weak:
         notes.append("not determined by the motion (near-singular directions of the geometric stage): " + ", ".join(weak))
-    uncertainty = (_bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper)
+    uncertainty = (_bootstrap(model, ik, measured, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper)
                    if options.bootstrap else {})
     for n in notes:
         warnings.warn(n, OsimcalWarning, stacklevel=2)
@@ -293,17 +294,7 @@ def _frames_ik(model, trial, frames, weights, initial=None):
     return problem.full(u), marker_errors(problem, u)
 
 
-def _targets(trial, names, frame) -> np.ndarray:
-    """(1, M, 3) measured positions of the model's markers in one frame (NaN where absent)."""
-    out = np.full((1, len(names), 3), np.nan)
-    index = {n: i for i, n in enumerate(trial.names)}
-    for m, n in enumerate(names):
-        if n in index:
-            out[0, m] = trial.positions[frame, index[n]]
-    return out
-
-
-def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper) -> dict:
+def _bootstrap(model, ik, measured, trial_names, pools, w, k_base, params, options, theta, geometry_of, free, lower, upper) -> dict:
     """Stage 1 repeated on B resamples (with replacement) of each pool's frames, started at the
     converged coordinates (refined with the geometry when `options.joint`): spread and 95 %
     interval of every factor, offset and length."""
@@ -316,7 +307,7 @@ def _bootstrap(model, ik, trials, trial_names, pools, w, k_base, params, options
             pairs.append(np.column_stack([np.full(pick.size, t_i), frames[pick]]))
         pairs = np.concatenate(pairs)
         q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
-        targets = np.concatenate([_targets(trials[trial_names[t]], model.marker_names, f) for t, f in pairs])
+        targets = np.stack([measured[t][f] for t, f in pairs])
         problem = Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
                                 options.factor_bounds, options.max_displacement, options.regularisation)
         if options.joint:
