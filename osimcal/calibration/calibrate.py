@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import ConfigError, OsimcalWarning
 from ..ik import inverse_kinematics
 from ..ik.run import MIN_MARKERS, build_problem
-from ..ik.solver import marker_errors, solve_batch, solve_robust
+from ..ik.solver import marker_errors, solve_batch, solve_from_first
 from .geometry import linear_geometry, scaled_model, segment_lengths
 from .joint import solve_joint
 from .parameters import build_parameters
@@ -281,14 +281,14 @@ def _targets_all(trial, names) -> np.ndarray:
 
 
 def _frames_ik(model, trial, frames, weights, initial=None):
-    """IK of some frames of a trial, each on its own (robust start) or from `initial` (F, n):
+    """IK of some frames of a trial, without a warm start (`solve_from_first`) or from `initial` (F, n):
     coordinates (F, n_coordinates) and marker distances (F, K) in m."""
     sub = dataclasses.replace(trial, times=trial.times[frames], positions=trial.positions[frames])
     problem, _ = build_problem(model, sub, weights)
     every = np.arange(len(frames))
     loose = dict(tolerance=ITERATION_TOLERANCE, max_iterations=30)
     if initial is None:
-        u, _ = solve_robust(problem, problem.base[model.independent], every, **loose)
+        u, _ = solve_from_first(problem, problem.base[model.independent], every, **loose)
     else:
         u, _, _ = solve_batch(problem, np.asarray(initial)[:, model.independent], every, **loose)
     return problem.full(u), marker_errors(problem, u)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..kinematics.forward import apply_couplers
 from .geometry import linear_geometry, scaled_model
-from .stage1 import Stage1Problem, _mask, marker_parameter_jacobian, regularisation_weight
+from .stage1 import Stage1Problem, _mask, bounded_step, marker_parameter_parts, regularisation_weight
 
 __all__ = ["solve_joint"]
 
@@ -40,6 +40,29 @@ def _state(problem, model, theta, u, ind, base):
     mu = regularisation_weight(prob, sw)
     cost = float((r**2).sum() + (mu * theta[P:]) @ (mu * theta[P:]))
     return prob, q, k, d, r, present, sw, mu, cost
+
+
+def _normal_equations(model, prob, theta, k, d, q, r, present, sw, cols, moved_by):
+    """Gauss-Newton blocks of the joint problem without the regulariser: H_tt (n_t, n_t),
+    g_t (n_t,), and per frame H_qq (F, n_q, n_q), H_qt (F, n_q, n_t), g_q (F, n_q). Each
+    displacement column touches one marker, so its blocks are formed from that marker's rows only."""
+    J_k, C = marker_parameter_parts(theta, prob, present, sw)  # (F, M, 3, P), (F, D, 3)
+    F, M, _, P = J_k.shape
+    _, J_q = scaled_model(model, k, d).marker_jacobian(q)
+    J_q = J_q[..., cols] * (sw * present)[..., None, None]  # (F, M, 3, n_q)
+    J_k2 = J_k.reshape(F, 3 * M, P)
+    J_qT = np.swapaxes(J_q.reshape(F, 3 * M, -1), 1, 2)  # (F, n_q, 3M)
+    C_flat = np.moveaxis(C, 1, 0).reshape(C.shape[1], -1)  # (D, 3F)
+    H_kk = J_k2.reshape(-1, P).T @ J_k2.reshape(-1, P)
+    H_kd = np.einsum("fjip,fji->pj", J_k[:, moved_by], C)
+    H_dd = (C_flat @ C_flat.T) * (moved_by[:, None] == moved_by[None, :])
+    H_tt = np.block([[H_kk, H_kd], [H_kd.T, H_dd]])
+    g_t = np.r_[J_k2.reshape(-1, P).T @ r.reshape(-1), np.einsum("fji,fji->j", C, r[:, moved_by])]
+    H_qq = J_qT @ np.swapaxes(J_qT, 1, 2)
+    H_qd = np.swapaxes((C[:, :, None, :] @ J_q[:, moved_by])[:, :, 0], 1, 2)  # (F, n_q, D)
+    H_qt = np.concatenate([J_qT @ J_k2, H_qd], axis=2)
+    g_q = (J_qT @ r.reshape(F, -1, 1))[..., 0]
+    return H_tt, g_t, H_qq, H_qt, g_q
 
 
 def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper, max_iterations: int = 15,
@@ -70,31 +93,20 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
     prob, q, k, d, r, present, sw, mu, cost = _state(problem, model, theta, u, ind, base)
     lam = 1e-4
     F, n_t, n_q = u.shape[0], theta.size, cols.size
+    moved_by = problem.displacements[:, 0].astype(int)  # the marker each displacement moves
     iteration = 0
     for iteration in range(1, max_iterations + 1):
-        J_t = marker_parameter_jacobian(theta, prob, present, sw).reshape(F, -1, n_t)  # (F, 3M, n_t)
-        _, J_q = scaled_model(model, k, d).marker_jacobian(q)
-        J_q = (J_q[..., cols] * (sw * present)[..., None, None]).reshape(F, -1, n_q)  # (F, 3M, n_q)
-        rf = r.reshape(F, -1)
-        J_t2 = J_t.reshape(-1, n_t)
-        H_tt = J_t2.T @ J_t2
+        H_tt, g_t, H_qq, H_qt, g_q = _normal_equations(model, prob, theta, k, d, q, r, present, sw, cols, moved_by)
         H_tt[P:, P:] += mu**2 * np.eye(D)
-        g_t = J_t2.T @ rf.reshape(-1)
         g_t[P:] += mu**2 * theta[P:]
-        J_qT = np.swapaxes(J_q, 1, 2)
-        H_qq = J_qT @ J_q  # (F, n_q, n_q)
-        H_qt = J_qT @ J_t  # (F, n_q, n_t)
-        g_q = (J_qT @ rf[..., None])[..., 0]
         rhs = np.concatenate([H_qt, g_q[..., None]], axis=2)
         diag_qq = np.einsum("fii->fi", H_qq)
         while True:
             A_qq = H_qq + (lam * diag_qq + 1e-9)[:, :, None] * np.eye(n_q)
-            inv_qt = np.linalg.solve(A_qq, rhs)  # (F, n_q, n_t + 1)
+            inv_qt = np.linalg.inv(A_qq) @ rhs  # (F, n_q, n_t + 1); faster than solve with this many right-hand sides
             S = H_tt + lam * np.diag(np.diag(H_tt) + 1e-12) - H_qt.reshape(-1, n_t).T @ inv_qt[..., :n_t].reshape(-1, n_t)
             b = -g_t + H_qt.reshape(-1, n_t).T @ inv_qt[..., n_t].reshape(-1)
-            hold = ((theta <= lo_t + 1e-15) & (b < 0)) | ((theta >= hi_t - 1e-15) & (b > 0))
-            S_h = np.where(hold[:, None] | hold[None, :], 0.0, S) + np.diag(hold.astype(float))
-            step_t = np.linalg.solve(S_h, np.where(hold, 0.0, b))
+            step_t = bounded_step(S, b, theta, lo_t, hi_t)
             step_q = -(inv_qt[..., n_t] + inv_qt[..., :n_t] @ step_t)
             theta_new = np.clip(theta + step_t, lo_t, hi_t)
             u_new = u.copy()
@@ -113,3 +125,4 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         if moved < 1e-6 or decrease < min_decrease:
             break
     return theta, q, {"cost": cost, "iterations": iteration}
+

@@ -23,7 +23,7 @@ import numpy as np
 
 from .geometry import LinearGeometry
 
-__all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_jacobian", "regularisation_weight"]
+__all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_jacobian", "marker_parameter_parts", "regularisation_weight", "bounded_step"]
 
 
 @dataclass(frozen=True)
@@ -79,24 +79,39 @@ def _residuals(theta, problem: Stage1Problem, present, sw):
     return np.concatenate([r, regularisation_weight(problem, sw) * theta[P:]])
 
 
-def marker_parameter_jacobian(theta, problem: Stage1Problem, present, sw) -> np.ndarray:
-    """Weighted d residual / d theta of the marker residuals, (F, M, 3, P + D)."""
+def marker_parameter_parts(theta, problem: Stage1Problem, present, sw):
+    """The weighted marker-residual Jacobian in its two parts: d / d kappa, (F, M, 3, P), and
+    the displacement columns, (F, D, 3): displacement j moves only its own marker
+    (``problem.displacements[j, 0]``), so its column is that 3-vector per frame."""
     g = problem.geometry
     P = problem.n_factors
     F, M = problem.targets.shape[:2]
+    B = g.A.shape[3]
     d = problem.displacement_field(theta[P:])
     k = problem.factors(theta[:P])  # (B, 3)
-    dk = problem.factor_slopes()  # (B, 3, P)
+    dk = problem.factor_slopes().reshape(3 * B, P)  # d k / d kappa
     on_body = g.marker_bodies >= 0
-    dk_m = np.where(on_body[:, None, None], dk[g.marker_bodies], 0.0)  # (M, 3, P)
-    J_k = np.einsum("fmiba,bap->fmip", g.A, dk) + np.einsum("fmia,ma,map->fmip", g.R, d, dk_m)
-    D = len(problem.displacements)
+    own = np.where(on_body, g.marker_bodies, 0)
+    # the displacement's share: R_b (k_b * d) with k_b on axis a scaled by the marker body's slope
+    Rd = g.R * np.where(on_body[:, None], d, 0.0)[None, :, None, :]  # (F, M, 3, 3)
+    J_k = (g.A.reshape(F * M * 3, 3 * B) @ dk).reshape(F, M, 3, P)
+    J_k += np.einsum("fmia,map->fmip", Rd, dk.reshape(B, 3, P)[own])
+    scale = (sw * present)[..., None]  # (F, M, 1)
+    J_k *= scale[..., None]
+    m, a = problem.displacements[:, 0].astype(int), problem.displacements[:, 1].astype(int)
+    k_m = np.where(on_body[m], k[own[m], a], 1.0)
+    C = np.moveaxis(g.R[:, m, :, a], 0, 1) * k_m[None, :, None] * scale[:, m]  # (F, D, 3)
+    return J_k, C
+
+
+def marker_parameter_jacobian(theta, problem: Stage1Problem, present, sw) -> np.ndarray:
+    """Weighted d residual / d theta of the marker residuals, (F, M, 3, P + D)."""
+    J_k, C = marker_parameter_parts(theta, problem, present, sw)
+    F, M = J_k.shape[:2]
+    D = C.shape[1]
     J_d = np.zeros((F, M, 3, D))
-    if D:
-        m, a = problem.displacements[:, 0], problem.displacements[:, 1]
-        k_m = np.where(on_body[m], k[g.marker_bodies[m], a], 1.0)
-        J_d[:, m, :, np.arange(D)] = k_m[:, None, None] * g.R[:, m, :, a]  # (D, F, 3)
-    return np.concatenate([J_k, J_d], axis=3) * (sw * present)[..., None, None]
+    J_d[:, problem.displacements[:, 0].astype(int), :, np.arange(D)] = np.moveaxis(C, 1, 0)  # (D, F, 3)
+    return np.concatenate([J_k, J_d], axis=3)
 
 
 def regularisation_weight(problem: Stage1Problem, sw) -> float:
@@ -112,6 +127,25 @@ def _jacobian(theta, problem: Stage1Problem, present, sw):
     return np.vstack([J.reshape(-1, P + D), reg])
 
 
+def bounded_step(S, b, theta, lo, hi, rounds: int = 8):
+    """Solve S step = b with theta + step kept in [lo, hi]: parameters on a bound that b pushes
+    outward stay there, and parameters the step would carry across a bound stop on it while the
+    others are solved again with that move fixed (an active set, instead of clipping a step that
+    was computed as if no bound existed)."""
+    held = ((theta <= lo + 1e-15) & (b < 0)) | ((theta >= hi - 1e-15) & (b > 0))
+    step = np.zeros_like(theta)
+    for _ in range(rounds):
+        free = ~held
+        step[free] = np.linalg.solve(S[np.ix_(free, free)], b[free] - S[np.ix_(free, held)] @ step[held])
+        target = theta + step
+        crossing = free & ((target < lo) | (target > hi))
+        if not crossing.any():
+            break
+        step[crossing] = np.clip(target[crossing], lo[crossing], hi[crossing]) - theta[crossing]
+        held |= crossing
+    return np.clip(theta + step, lo, hi) - theta
+
+
 def _bounded_lm(problem, theta, lo, hi, present, sw, max_iterations=50):
     """Projected Levenberg-Marquardt on the (small) parameter vector: the problem is nearly
     linear, so a handful of iterations reach the minimum."""
@@ -122,14 +156,9 @@ def _bounded_lm(problem, theta, lo, hi, present, sw, max_iterations=50):
         J = _jacobian(theta, problem, present, sw)
         g = J.T @ r
         H = J.T @ J
-        hold = ((theta <= lo + 1e-15) & (g > 0)) | ((theta >= hi - 1e-15) & (g < 0))
         while True:
-            A = H + lam * np.diag(np.diag(H) + 1e-12)
-            A[hold, :] = 0.0
-            A[:, hold] = 0.0
-            A[hold, hold] = 1.0
-            step = np.linalg.solve(A, np.where(hold, 0.0, -g))
-            trial = np.clip(theta + step, lo, hi)
+            step = bounded_step(H + lam * np.diag(np.diag(H) + 1e-12), -g, theta, lo, hi)
+            trial = theta + step
             r_new = _residuals(trial, problem, present, sw)
             c_new = r_new @ r_new
             if c_new <= cost or lam > 1e10:

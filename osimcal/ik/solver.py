@@ -26,7 +26,7 @@ from ..kinematics.forward import apply_couplers, cross, kinematic_state, markers
 from ..kinematics.transforms import skew
 from ..model.types import GROUND
 
-__all__ = ["IKProblem", "solve_batch", "solve_robust", "solve_trial", "solve_warm", "marker_errors"]
+__all__ = ["IKProblem", "solve_batch", "solve_from_first", "solve_robust", "solve_trial", "solve_warm", "marker_errors"]
 
 
 @dataclass(frozen=True)
@@ -309,6 +309,27 @@ def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max
     return canonical_angles(problem, u_first, frames), cost_first
 
 
+def solve_from_first(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max_iterations: int = 100):
+    """Frames far apart in time, without a warm start: the first solved robustly, every other
+    one from the first's pose with its root refitted to its own markers, and those that then
+    fit poorly (beyond POOR_FIT and clearly worse than the first: a geometry that fits every
+    frame loosely is not a reason to search again) robustly. Returns (u, cost)."""
+    frames = np.asarray(frames)
+    u = np.zeros((frames.size, u0.size))
+    cost = np.zeros(frames.size)
+    u[:1], cost[:1] = solve_robust(problem, u0, frames[:1], tolerance=tolerance, max_iterations=max_iterations)
+    if frames.size > 1:
+        rest = frames[1:]
+        start = _root_starts(problem, u[0], rest, headings=(0.0,))[0]
+        u[1:], cost[1:], _ = solve_batch(problem, start, rest, tolerance=tolerance, max_iterations=max_iterations)
+        u[1:] = canonical_angles(problem, u[1:], rest)
+        limit = max(POOR_FIT, 1.5 * _weighted_rms(problem, cost[:1], frames[:1])[0])
+        poor = np.flatnonzero(_weighted_rms(problem, cost[1:], rest) > limit) + 1
+        if poor.size:
+            u[poor], cost[poor] = solve_robust(problem, u0, frames[poor], tolerance=tolerance, max_iterations=max_iterations)
+    return u, cost
+
+
 def _solve_all_starts(problem: IKProblem, u0, frames, tolerance, max_iterations):
     """Every root-fitted start and the plain one, side by side; the best finished."""
     starts = _root_starts(problem, u0, frames)  # (S, F, n)
@@ -380,15 +401,7 @@ def solve_trial(problem: IKProblem, u0, *, stride: int = 8, run: int = 2, chunk:
     runs = [anchors[i : i + run] for i in range(0, anchors.size, run)]
     heads = np.array([r[0] for r in runs])
     rough = dict(tolerance=max(tolerance, 1e-4), max_iterations=max_iterations)  # the anchors are polished last
-    u[heads[:1]], cost[heads[:1]] = solve_robust(problem, u0, heads[:1], **rough)
-    if heads.size > 1:
-        rest = heads[1:]
-        start = _root_starts(problem, u[heads[0]], rest, headings=(0.0,))[0]
-        u[rest], cost[rest], _ = solve_batch(problem, start, rest, **rough)
-        u[rest] = canonical_angles(problem, u[rest], rest)
-        poor = rest[_weighted_rms(problem, cost[rest], rest) > POOR_FIT]
-        if poor.size:
-            u[poor], cost[poor] = solve_robust(problem, u0, poor, **rough)
+    u[heads], cost[heads] = solve_from_first(problem, u0, heads, **rough)
     solved[heads] = True
     for step in range(1, run):
         frames = np.array([r[step] for r in runs if len(r) > step], dtype=int)
