@@ -3,9 +3,10 @@
 OpenSim: ScaleTool with subject01_Setup_Scale.xml (measurement-based factors, marker placement on
 the static trial), then InverseKinematicsTool with subject01_Setup_IK.xml on the walk.
 osimcal: `calibrate` on the static and walk trials from the generic model, outputs written, then
-IK of the walk with the same IK setup. Prints both wall times, the ratio, and the walk's mean
-marker RMS of each (OpenSim placing its own model at each tool's coordinates is what the test
-suite checks; here our forward kinematics, equal to OpenSim's, measures both).
+IK of the walk with the same IK setup. Each runs three times, alternating; prints the fastest wall
+times, the ratio, and the walk's mean marker RMS of each (OpenSim placing its own model at each
+tool's coordinates is what the test suite checks; here our forward kinematics, equal to
+OpenSim's, measures both).
 Run: python bench/calibrate.py
 """
 
@@ -59,32 +60,44 @@ def walk_rms(model_path, motion_path, setup) -> float:
     return float(np.mean(np.sqrt(np.nanmean(np.sum((x - e) ** 2, axis=2), axis=1))))
 
 
-def main() -> None:
+def osimcal_calibrate_and_ik(folder: Path, setup):
+    """The whole osimcal job; returns (seconds, seconds in calibrate, result, the walk IK)."""
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        result = calibrate(folder / "gait2392_simbody.osim", [folder / "subject01_walk1.trc"], static=folder / "subject01_static.trc",
+                           static_time_range=(1.0, 2.0), markers=folder / "gait2392_Scale_MarkerSet.xml", mass=72.6)
+        calibrating = time.perf_counter() - start
+        out = folder / "out"
+        if out.exists():
+            shutil.rmtree(out)
+        write_calibration(result, out, mass=72.6)
+        ik = inverse_kinematics(result.model, setup.marker_file, setup.tasks.marker_weights, start=0.5, end=2.5,
+                                coordinate_tasks=setup.tasks.coordinate_tasks, quiet=True)
+    return time.perf_counter() - start, calibrating, result, ik
+
+
+def main(repeat: int = 3) -> None:
     osim = quiet_opensim()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for name in FILES:
             shutil.copy(require_data("gait2392", name), folder / name)
         setup = read_ik_setup(folder / "subject01_Setup_IK.xml")
-        theirs = opensim_scale_and_ik(osim, folder)
+        # Alternating runs, the fastest of each kept: this 2-core machine's timings vary by ~30 %.
+        theirs, ours, calibrating = [], [], []
+        for _ in range(repeat):
+            theirs.append(opensim_scale_and_ik(osim, folder))
+            total, cal, result, ik = osimcal_calibrate_and_ik(folder, setup)
+            ours.append(total)
+            calibrating.append(cal)
         theirs_rms = walk_rms(folder / "subject01_simbody.osim", folder / "opensim_walk_ik.mot", setup)
-
-        start = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OsimcalWarning)
-            result = calibrate(folder / "gait2392_simbody.osim", [folder / "subject01_walk1.trc"], static=folder / "subject01_static.trc",
-                               static_time_range=(1.0, 2.0), markers=folder / "gait2392_Scale_MarkerSet.xml", mass=72.6)
-            calibrating = time.perf_counter() - start
-            write_calibration(result, folder / "out", mass=72.6)
-            ik = inverse_kinematics(result.model, setup.marker_file, setup.tasks.marker_weights, start=0.5, end=2.5,
-                                    coordinate_tasks=setup.tasks.coordinate_tasks, quiet=True)
-        ours = time.perf_counter() - start
         ours_rms = float(np.mean(ik.rms))
-    print("gait2392 subject01: generic model -> fitted model -> IK of the walk (0.5-2.5 s)")
-    print(f"  OpenSim Scale + IK : {theirs:6.2f} s, walk marker RMS {1000 * theirs_rms:.2f} mm")
-    print(f"  osimcal calibrate  : {ours:6.2f} s (calibration {calibrating:.2f} s, {len(result.history) - 1} iterations + polish),"
-          f" walk marker RMS {1000 * ours_rms:.2f} mm")
-    print(f"  time ratio osimcal / OpenSim: {ours / theirs:.2f}; error ratio: {ours_rms / theirs_rms:.2f}")
+    print(f"gait2392 subject01: generic model -> fitted model -> IK of the walk (0.5-2.5 s); fastest of {repeat} runs each")
+    print(f"  OpenSim Scale + IK : {min(theirs):6.2f} s (slowest {max(theirs):.2f}), walk marker RMS {1000 * theirs_rms:.2f} mm")
+    print(f"  osimcal calibrate  : {min(ours):6.2f} s (slowest {max(ours):.2f}; calibration {min(calibrating):.2f} s,"
+          f" {len(result.history) - 1} iterations + polish), walk marker RMS {1000 * ours_rms:.2f} mm")
+    print(f"  time ratio osimcal / OpenSim: {min(ours) / min(theirs):.2f}; error ratio: {ours_rms / theirs_rms:.2f}")
 
 
 if __name__ == "__main__":

@@ -94,13 +94,13 @@ ITERATION_TOLERANCE = 1e-4
 
 
 def _run_ik(model, trials, weights, initial=None, tolerance=ITERATION_TOLERANCE):
-    """IK of every trial; `initial` maps trial names to starting coordinates (N, n). Inside the
+    """IK of every trial; `initial` maps (some) trial names to starting coordinates (N, n). Inside the
     iterations (loose tolerance) a frame gets at most 30 iterations: far from the subject's
     geometry, poses crawl along flat valleys that the next geometric stage reshapes anyway."""
     out = {}
     cap = 30 if tolerance >= ITERATION_TOLERANCE else 100
     for name, trial in trials.items():
-        init = None if initial is None else initial[name]
+        init = None if initial is None else initial.get(name)
         out[name] = inverse_kinematics(model, trial, weights, initial=init, quiet=True, tolerance=tolerance, max_iterations=cap)
     return out
 
@@ -229,27 +229,32 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             break
     if not converged:
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
-    say(f"IK of every frame of {len(trials)} trial(s) with the calibrated geometry")
-    ik = _run_ik(current, trials, weights, tolerance=1e-6)
+    initial = None
     if options.polish_frames > 0 and options.joint:
         # One last geometric stage over many frames (evenly spread over every pool), then IK:
         # the random subset only speeds the iterations up; the final geometry uses more data.
+        # Its frames start from a loose IK of every frame (the polish refines them; starting
+        # from the nearest calibration frame instead finds worse basins on fast throws).
+        rough = _run_ik(current, trials, weights)
         pairs = []
         for t_i, name, frames, count in pools:
-            usable = np.intersect1d(frames, np.flatnonzero(~ik[name].failed))
+            usable = np.intersect1d(frames, np.flatnonzero(~rough[name].failed))
             share = max(count, int(round(options.polish_frames * usable.size / max(1, sum(p[2].size for p in pools)))))
             pick = choose_frames(np.column_stack([np.full(usable.size, t_i), usable]), share, "even", options.seed)
             pairs.append(np.column_stack([np.full(pick.size, t_i), usable[pick]]))
         pairs = np.concatenate(pairs)
-        q_polish = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
+        q_polish = np.concatenate([rough[trial_names[t]].q[[f]] for t, f in pairs])
+        say(f"polish: geometric stage on {pairs.shape[0]} frames")
         theta, q_polish, _ = solve_joint(stage_problem(pairs, q_polish), theta, model, q_polish, free=free, lower=lower,
                                          upper=upper, max_iterations=60, min_decrease=1e-8)
-        initial = {name: np.array(r.q) for name, r in ik.items()}
-        for row, (t, f) in enumerate(pairs):
-            initial[trial_names[t]][f] = q_polish[row]
         k, d = geometry_of(theta)
         current = scaled_model(model, k, d)
-        ik = _run_ik(current, trials, weights, initial=initial, tolerance=1e-6)
+        initial = {name: np.array(r.q) for name, r in rough.items()}
+        for row, (t, f) in enumerate(pairs):
+            initial[trial_names[t]][f] = q_polish[row]
+    say(f"IK of every frame of {len(trials)} trial(s) with the calibrated geometry")
+    ik = _run_ik(current, trials, weights, initial=initial, tolerance=1e-6)
+    if initial is not None:
         history.append({"iteration": "polish", "mean_error_m": _mean_error(ik.values()), "criterion": None,
                         "factors": k.tolist(), "frames": int(pairs.shape[0])})
         say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * history[-1]['mean_error_m']:.2f} mm")

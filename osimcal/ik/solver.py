@@ -188,15 +188,17 @@ def solve_batch(problem: IKProblem, u0, frames=None, *, max_iterations: int = 10
     return u, cost, iterations
 
 
-def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi, -np.pi / 2)) -> np.ndarray:
+def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi, -np.pi / 2)):
     """Starting points (S, F, n_independent) for frames F: the root joint fitted alone to its
-    own markers for four headings (best first), then u0 itself."""
+    own markers for each heading (best first), then u0 itself; and (F,) whether those fits
+    settle the heading: every other heading's fit reached the best one's orientation or fits
+    the root's markers at least 4 times worse (squared distances)."""
     model = problem.model
     frames = np.asarray(frames)
     plain = np.broadcast_to(u0, (1, frames.size, u0.size)).copy()
     root_bodies = [b for b, body in enumerate(model.bodies) if body.parent == GROUND]
     if not root_bodies:
-        return plain
+        return plain, np.zeros(frames.size, dtype=bool)
     root = root_bodies[0]
     joint = model.joints[model.bodies[root].joint]
     ind = list(model.independent)
@@ -206,7 +208,7 @@ def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi
             root_free[ind.index(c)] = True
     on_root = np.array([model.markers[k].body == root for k in problem.markers])
     if root_free.sum() < 6 or on_root.sum() < 3:
-        return plain
+        return plain, np.zeros(frames.size, dtype=bool)
     headings = np.asarray(headings, dtype=float)
     H = headings.size
     targets = problem.targets[np.repeat(frames, H)][:, on_root]
@@ -228,7 +230,14 @@ def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi
     u_fit = u_fit.reshape(frames.size, H, -1)
     order = np.argsort(cost.reshape(frames.size, H), axis=1)
     ranked = np.take_along_axis(u_fit, order[:, :, None], axis=1).transpose(1, 0, 2)
-    return np.concatenate([ranked, plain], axis=0)
+    ranked_cost = np.take_along_axis(cost.reshape(frames.size, H), order, axis=1).T  # (H, F)
+    settled = np.zeros(frames.size, dtype=bool)
+    if H > 1:
+        R = kinematic_state(model, problem.full(ranked.reshape(H * frames.size, -1)), couple=False).R[:, root]
+        R = R.reshape(H, frames.size, 3, 3)
+        same = np.abs(R - R[:1]).max(axis=(2, 3)) < 1e-3
+        settled = np.all(same[1:] | (ranked_cost[1:] > 4.0 * ranked_cost[:1]), axis=0)
+    return np.concatenate([ranked, plain], axis=0), settled
 
 
 def _axis_of(joint, coordinate: int) -> np.ndarray:
@@ -292,18 +301,19 @@ def canonical_angles(problem: IKProblem, u, frames=None) -> np.ndarray:
 
 
 def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max_iterations: int = 100):
-    """Frames solved without a warm start: from the root fitted to its markers, and where that
-    fits poorly, from every root-fitted heading and the plain start. Returns (u, cost)."""
+    """Frames solved without a warm start: from the root fitted to its markers at the heading
+    that fits them best, and where that is not clear-cut and the whole fit is poor, from every
+    root-fitted heading and the plain start. Returns (u, cost)."""
     frames = np.asarray(frames)
-    # Most trials start facing the model's way: try that alone first, and search the other
-    # headings only for the frames it fits poorly.
-    first = _root_starts(problem, u0, frames, headings=(0.0,))[0]
-    u_first, cost_first, _ = solve_batch(problem, first, frames, tolerance=tolerance, max_iterations=max_iterations)
-    good = _weighted_rms(problem, cost_first, frames) < POOR_FIT / 2
+    starts, settled = _root_starts(problem, u0, frames)
+    u_first, cost_first, _ = solve_batch(problem, starts[0], frames, tolerance=tolerance, max_iterations=max_iterations)
+    # Root fits that leave no doubt about the heading settle it, even where a geometry still far
+    # from the subject's leaves every marker loosely fitted.
+    good = settled | (_weighted_rms(problem, cost_first, frames) < POOR_FIT / 2)
     if good.all():
         return canonical_angles(problem, u_first, frames), cost_first
     rest = np.flatnonzero(~good)
-    u_rest, cost_rest = _solve_all_starts(problem, u0, frames[rest], tolerance, max_iterations)
+    u_rest, cost_rest = _solve_all_starts(problem, frames[rest], tolerance, max_iterations, starts[:, rest])
     better = cost_rest < cost_first[rest]
     u_first[rest[better]], cost_first[rest[better]] = u_rest[better], cost_rest[better]
     return canonical_angles(problem, u_first, frames), cost_first
@@ -320,7 +330,7 @@ def solve_from_first(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6,
     u[:1], cost[:1] = solve_robust(problem, u0, frames[:1], tolerance=tolerance, max_iterations=max_iterations)
     if frames.size > 1:
         rest = frames[1:]
-        start = _root_starts(problem, u[0], rest, headings=(0.0,))[0]
+        start = _root_starts(problem, u[0], rest, headings=(0.0,))[0][0]
         u[1:], cost[1:], _ = solve_batch(problem, start, rest, tolerance=tolerance, max_iterations=max_iterations)
         u[1:] = canonical_angles(problem, u[1:], rest)
         limit = max(POOR_FIT, 1.5 * _weighted_rms(problem, cost[:1], frames[:1])[0])
@@ -330,9 +340,8 @@ def solve_from_first(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6,
     return u, cost
 
 
-def _solve_all_starts(problem: IKProblem, u0, frames, tolerance, max_iterations):
-    """Every root-fitted start and the plain one, side by side; the best finished."""
-    starts = _root_starts(problem, u0, frames)  # (S, F, n)
+def _solve_all_starts(problem: IKProblem, frames, tolerance, max_iterations, starts):
+    """Every start (S, F, n) side by side; the best finished."""
     S = starts.shape[0]
     # A few iterations from every start tell the basins apart; only the best start is finished.
     u, cost, _ = solve_batch(problem, starts.reshape(S * frames.size, -1), np.tile(frames, S), max_iterations=12)
