@@ -8,7 +8,8 @@
 Writes wholebody_legs.osim (pelvis root, legs; Klein Horsman et al. 2007), wholebody_trunk.osim
 (lumbar spine + thorax, head; de Zee et al. 2007), wholebody_arms.osim (shoulder girdles and arms;
 Holzbaur et al. 2005, on a thorax root), wholebody.osim (the three joined), Geometry/*.stl and
-wholebody_free_axes.json. All sources, choices and counts are documented in models/osim/README.md.
+wholebody_free_axes.json, wholebody_tied.json. All sources, choices and counts are documented in
+models/osim/README.md.
 
 How the numbers become a model:
 1. The source datasets are given in their own frames at donor size (section 2): the TLEM scan frame
@@ -764,6 +765,13 @@ PARTS = [
 ]
 WHOLE = "wholebody.osim"
 FREE_AXES = "wholebody_free_axes.json"
+TIED = "wholebody_tied.json"
+# Bodies whose calibration factor follows their parent's. The shoulder girdle (clavicle + scapula)
+# carries only the acromion marker, and its length (sternoclavicular joint to glenohumeral centre)
+# is otherwise fixed by the glenohumeral centre that the arm's motion locates: on 3 s throws with
+# skin-motion noise that varied by 1-2.5 % from trial to trial. The seed authors' model ties each
+# clavicle to the thorax for the same reason (method.md, UpperTrunkClavicle); so do we.
+TIED_TO_PARENT = ("scapula_r", "scapula_l")
 
 
 def _counts(tree) -> str:
@@ -824,6 +832,7 @@ def write_parts(data: dict, out: Path) -> list[Path]:
         paths.append(out / file)
     rows = [f"  {json.dumps(m['name'])}: {json.dumps(m['free'])}" for m in data["markers"]]
     (out / FREE_AXES).write_text("{\n" + ",\n".join(rows) + "\n}\n")
+    (out / TIED).write_text(json.dumps(list(TIED_TO_PARENT)) + "\n")
     return paths
 
 

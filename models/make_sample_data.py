@@ -37,6 +37,7 @@ from osimcal.model import load_model
 HERE = Path(__file__).resolve().parent
 GENERIC = HERE / "osim" / "wholebody.osim"
 FREE_AXES = HERE / "osim" / "wholebody_free_axes.json"
+TIED = HERE / "osim" / "wholebody_tied.json"  # bodies the model ties to their parent's factor
 OUT_DIR = HERE / "sample"
 
 SEED = 20150907
@@ -106,11 +107,12 @@ FLOOR_CONTACT_LOWPASS = 3.0  # Hz: the pelvis height follows the lower foot's so
 # ------------------------------------------------------------------------------------------------
 # The true subject
 # ------------------------------------------------------------------------------------------------
-def draw_truth(rng, body_names, free_axes: dict) -> tuple[dict, dict]:
+def draw_truth(rng, body_names, free_axes: dict, tied: dict) -> tuple[dict, dict]:
+    """Segment factors (bodies in `tied` take their parent's) and marker offsets."""
     factors = {}
     for name in body_names:
         factors[name] = 1.0 + rng.choice((-1.0, 1.0)) * rng.uniform(*FACTOR_DEVIATION)
-    for name, parent in FOLLOW_PARENT.items():
+    for name, parent in {**FOLLOW_PARENT, **tied}.items():
         factors[name] = factors[parent]
     offsets = {}
     for marker, axes in free_axes.items():
@@ -274,7 +276,9 @@ def main(argv=None) -> int:
     generic_tree = etree.parse(str(GENERIC), etree.XMLParser(remove_blank_text=True))
     generic = load_model(GENERIC)
     free_axes = json.loads(FREE_AXES.read_text())
-    factors, offsets = draw_truth(rng, generic.body_names, free_axes)
+    parent_of = {b.name: generic.bodies[b.parent].name for b in generic.bodies if b.parent >= 0}
+    tied = {name: parent_of[name] for name in json.loads(TIED.read_text())}
+    factors, offsets = draw_truth(rng, generic.body_names, free_axes, tied)
 
     truth_path = out / "truth_subject.osim"
     truth_tree = scaled_model(generic_tree, factors, offsets)

@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from .calibrate import CalibrationOptions
 from .setup import CalibrationSetup
 
-__all__ = ["models_folder", "free_axes", "default_setup", "truth_lengths", "OUTPUT"]
+__all__ = ["models_folder", "free_axes", "declared_ties", "default_setup", "truth_lengths", "OUTPUT"]
 
 OUTPUT = Path("osimcal_output") / "sample_calibration"
 
@@ -38,6 +38,24 @@ def free_axes(model_file) -> dict | None:
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{path}: cannot read the free-axes table: {exc}") from None
     return {name: "".join(axes) for name, axes in table.items() if axes}
+
+
+def declared_ties(model_file, body_names=None) -> tuple:
+    """The bodies a model declares tied to their parent's factor, as ``<model stem>_tied.json``
+    (a list of body names, checked against `body_names` when given); () when there is no such file."""
+    path = Path(model_file).with_name(Path(model_file).stem + "_tied.json")
+    if not path.exists():
+        return ()
+    try:
+        names = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read the tied bodies: {exc}") from None
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{path}: expected a list of body names")
+    unknown = sorted(set(names) - set(body_names)) if body_names is not None else []
+    if unknown:
+        raise ConfigError(f"{path}: no body named {', '.join(unknown)} in the model")
+    return tuple(names)
 
 
 def default_setup() -> CalibrationSetup:

@@ -60,7 +60,9 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     rotate : lab-to-model axes ('zup', 'none', 9 numbers) of trials given as paths;
     filter_hz : marker low-pass cut-off (Hz), applied to every trial.
     options : `CalibrationOptions`. When it names no uncertain markers and the model has a
-        ``<model>_free_axes.json`` beside it, the markers and free axes declared there are used.
+        ``<model>_free_axes.json`` beside it, the markers and free axes declared there are used;
+        bodies listed in a ``<model>_tied.json`` beside it are tied to their parent's factor,
+        besides `options.tied`.
 
     Returns
     -------
@@ -68,12 +70,15 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     """
     if isinstance(model, (str, Path)):
         model = load_model(model, markers=markers)
-    if options.uncertain is None and model.path is not None:
-        from .default_job import free_axes
+    if model.path is not None:
+        from .default_job import declared_ties, free_axes
 
-        declared = free_axes(model.path)
+        declared = free_axes(model.path) if options.uncertain is None else None
         if declared is not None:
             options = dataclasses.replace(options, uncertain=declared)
+        ties = declared_ties(model.path, model.body_names)
+        if ties:
+            options = dataclasses.replace(options, tied=tuple(dict.fromkeys(ties + tuple(options.tied))))
     named = {}
     items = trials.items() if isinstance(trials, dict) else ((trial_name(t), t) for t in trials)
     for name, trial in items:

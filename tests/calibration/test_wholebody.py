@@ -4,6 +4,7 @@ truth), cross-throw repeatability, and the seed lab's real SideStep .c3d."""
 from __future__ import annotations
 
 import json
+import shutil
 import warnings
 from pathlib import Path
 
@@ -11,9 +12,9 @@ import numpy as np
 import pytest
 
 from osimcal.calibration import CalibrationOptions, calibrate
-from osimcal.calibration.default_job import default_setup, free_axes, models_folder, truth_lengths
+from osimcal.calibration.default_job import declared_ties, default_setup, free_axes, models_folder, truth_lengths
 from osimcal.cli import main
-from osimcal.errors import OsimcalWarning
+from osimcal.errors import ConfigError, OsimcalWarning
 from osimcal.mocap import match_markers, read_markers
 from osimcal.model import load_model
 
@@ -61,15 +62,18 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
     assert total == pytest.approx(setup.mass, rel=1e-9)
 
 
-LONG_SEGMENTS = ("tibia_r->talus_r", "tibia_l->talus_l", "thorax->head", "radius_r->hand_r", "radius_l->hand_l")
+PELVIS_AND_THIGHS = ("pelvis->femur_r", "pelvis->femur_l", "pelvis->thorax", "femur_r->tibia_r", "femur_l->tibia_l")
 
 
 def test_throws_calibrated_one_by_one_give_repeatable_lengths():
-    """The paper's Table 1: one calibration per trial. Measured on the four 3 s throws (5 mm RMS
-    smooth skin noise): normalised SD 0.13-0.43 % for the shanks, trunk and forearms, 0.5-0.6 %
-    for thighs and upper arms, 1.2-2.5 % for the short pelvis and shoulder-girdle segments
-    (+-1.5 to +-4.6 mm on 100-145 mm). The test holds the long segments to the paper's 0.5 % and
-    every segment to 3 %; the issue's 0.5 % for every segment is not met yet."""
+    """The paper's Table 1: one calibration per trial. Measured on the four 3 s throws (3 mm
+    per axis of smooth skin noise, random in every throw): normalised SD 0.17-0.43 % for every
+    segment but the pelvis (1.2 %: +-2 mm on its hip and lumbar offsets) and the thighs
+    (0.50-0.58 %). The hip centres come from two epicondyle markers per thigh moving through a
+    throw's hip range; calibrating on all 300 frames instead of 100 leaves those figures as they
+    are, so they are the noise of one 3 s trial, not of the frame subset. The test holds every
+    other segment to the paper's 0.5 %, the thighs to 0.7 % and the pelvis to 1.5 %; the
+    issue's 0.5 % for the pelvis and thighs is not met."""
     setup = default_setup()
     lengths = []
     for trial in setup.trial_files:
@@ -79,8 +83,10 @@ def test_throws_calibrated_one_by_one_give_repeatable_lengths():
         lengths.append(list(result.lengths.values()))
     lengths = np.array(lengths)
     sigma_n = dict(zip(result.lengths, lengths.std(axis=0, ddof=1) / lengths.mean(axis=0)))
-    assert max(sigma_n[k] for k in LONG_SEGMENTS) < 0.005, {k: round(100 * sigma_n[k], 2) for k in LONG_SEGMENTS}
-    assert max(sigma_n.values()) < 0.03, {k: round(100 * v, 2) for k, v in sigma_n.items()}
+    shown = {k: round(100 * v, 2) for k, v in sigma_n.items()}
+    assert max(v for k, v in sigma_n.items() if k not in PELVIS_AND_THIGHS) < 0.005, shown
+    assert max(sigma_n[k] for k in PELVIS_AND_THIGHS[3:]) < 0.007, shown
+    assert max(sigma_n[k] for k in PELVIS_AND_THIGHS[:3]) < 0.015, shown
 
 
 def test_real_sidestep_c3d(shared):
@@ -101,6 +107,26 @@ def test_real_sidestep_c3d(shared):
 
 def test_free_axes_beside_the_model_are_used():
     axes = free_axes(MODELS / "osim" / "wholebody.osim")
+    assert declared_ties(MODELS / "osim" / "wholebody.osim") == ("scapula_r", "scapula_l")
+    assert declared_ties(MODELS / "osim" / "wholebody_legs.osim") == ()
     assert axes and all(set(v) <= set("xyz") for v in axes.values())
     assert models_folder() == MODELS
     assert free_axes(MODELS / "osim" / "wholebody_legs.osim") is None
+
+
+def test_ties_beside_the_model_are_applied_and_checked(tmp_path):
+    """A <model>_tied.json ties the bodies it lists to their parent's factor; a body the model
+    does not have is an error that names the file."""
+    model = tmp_path / "wb.osim"
+    shutil.copy(MODELS / "osim" / "wholebody.osim", model)
+    setup = default_setup()
+    quick = CalibrationOptions(frames=10, max_iterations=1, polish_frames=0)
+    (tmp_path / "wb_tied.json").write_text('["scapula_r"]')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        result = calibrate(model, [setup.trial_files[0]], height=setup.height, rotate="zup", options=quick)
+    k = dict(zip(result.generic.body_names, result.factors))
+    assert k["scapula_r"] == k["thorax"] and k["scapula_l"] != k["thorax"]
+    (tmp_path / "wb_tied.json").write_text('["collarbone"]')
+    with pytest.raises(ConfigError, match="wb_tied.json.*collarbone"):
+        calibrate(model, [setup.trial_files[0]], height=setup.height, rotate="zup", options=quick)

@@ -104,3 +104,14 @@ def test_throws_differ(truth):
         for b in range(a + 1, 4):
             assert np.abs(q[a] - q[b]).max() > 5.0
     assert len({tuple(t["phase_times_s"]) for t in truth["motion"]["throws"]}) == 4
+
+
+def test_bodies_the_model_ties_share_their_parents_factor(truth, whole):
+    """The truth follows the ties the calibration applies (models/osim/wholebody_tied.json)."""
+    tied = json.loads((SAMPLE.parent / "osim" / "wholebody_tied.json").read_text())
+    factors = truth["segment_factors"]
+    assert tied
+    for name in tied:
+        parent = whole.bodies[whole.bodies[whole.body_index(name)].parent].name
+        assert factors[name] == factors[parent], name
+    assert len(set(factors.values())) > 10  # the others were drawn on their own

@@ -142,7 +142,7 @@ def test_meshes_are_shipped(whole):
 def test_generator_is_deterministic(tmp_path):
     script = OSIM.parent / "build_wholebody.py"
     subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], check=True, capture_output=True)
-    for name in SHIPPED + ["wholebody_free_axes.json"]:
+    for name in SHIPPED + ["wholebody_free_axes.json", "wholebody_tied.json"]:
         assert (tmp_path / name).read_bytes() == (OSIM / name).read_bytes(), name
     for mesh in GEOMETRY.glob("*.stl"):
         assert (tmp_path / "Geometry" / mesh.name).read_bytes() == mesh.read_bytes(), mesh.name
