@@ -7,8 +7,9 @@ most diverse marker clouds); then repeat
       poses are refined together with the geometry, `joint`);
   (2) redo the IK of those frames with the new geometry (warm-started);
 until their mean marker distance changes by less than `tolerance` (5 %) between iterations.
-Then every frame of every trial is solved with the calibrated geometry, a last geometric stage
-runs over evenly spread frames (`polish_frames`), and the final IK is written.
+Then every frame of every trial is solved loosely with the calibrated geometry, a last geometric
+stage runs over evenly spread frames (`polish_frames`, poses refined with it), and the final IK of
+every frame starts from those poses.
 Afterwards the geometric stage is repeated on bootstrap resamples of the frames, at the
 converged coordinates, to give every factor, length and offset a spread and a 95 % interval.
 """
@@ -55,7 +56,7 @@ class CalibrationOptions:
     static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
     tied: tuple = ()  # body names forced to follow their parent
     joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
-    polish_frames: int = 100  # after convergence, one last stage on this many evenly spaced frames (0: none)
+    polish_frames: int = 60  # after convergence, one last stage on this many evenly spaced frames (0: none)
     per_axis: bool = False  # one factor per body axis (x, y, z) instead of one per segment
 
 

@@ -25,7 +25,7 @@ def test_print_setup_is_a_readable_template(tmp_path, capsys):
 def test_setup_round_trip(tmp_path):
     options = CalibrationOptions(frames=12, subset="diverse", seed=4, bootstrap=7, factor_bounds=(0.7, 1.3),
                                  symmetric=True, uncertain={"RASI": "xz", "C7": "y"}, weights={"RASI": 2.0},
-                                 tied=("talus_r",), static_use="dynamic")
+                                 tied=("talus_r",), static_use="dynamic", polish_frames=25)
     setup = CalibrationSetup(model_file=tmp_path / "m.osim", marker_set_file=tmp_path / "set.xml",
                              trial_files=(tmp_path / "a.c3d", tmp_path / "b.trc"), static_file=tmp_path / "s.trc",
                              static_time_range=(1.0, 2.0), height=1.7, mass=70.0, lab_axes="zup", filter_cutoff=5.0,
