@@ -301,19 +301,28 @@ def canonical_angles(problem: IKProblem, u, frames=None) -> np.ndarray:
 
 
 def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max_iterations: int = 100):
-    """Frames solved without a warm start: from the root fitted to its markers at the heading
-    that fits them best, and where that is not clear-cut and the whole fit is poor, from every
-    root-fitted heading and the plain start. Returns (u, cost)."""
+    """Frames solved without a warm start: from the root fitted to its markers, and where that
+    fits poorly, from the best of the root fitted at every heading when those fits settle the
+    heading, else from every root-fitted heading and the plain start. Returns (u, cost)."""
     frames = np.asarray(frames)
-    starts, settled = _root_starts(problem, u0, frames)
-    u_first, cost_first, _ = solve_batch(problem, starts[0], frames, tolerance=tolerance, max_iterations=max_iterations)
-    # Root fits that leave no doubt about the heading settle it, even where a geometry still far
-    # from the subject's leaves every marker loosely fitted.
-    good = settled | (_weighted_rms(problem, cost_first, frames) < POOR_FIT / 2)
+    # Most trials start facing the model's way: try that alone first, and look at the other
+    # headings only for the frames it fits poorly.
+    first = _root_starts(problem, u0, frames, headings=(0.0,))[0][0]
+    u_first, cost_first, _ = solve_batch(problem, first, frames, tolerance=tolerance, max_iterations=max_iterations)
+    good = _weighted_rms(problem, cost_first, frames) < POOR_FIT / 2
     if good.all():
         return canonical_angles(problem, u_first, frames), cost_first
     rest = np.flatnonzero(~good)
-    u_rest, cost_rest = _solve_all_starts(problem, frames[rest], tolerance, max_iterations, starts[:, rest])
+    starts, settled = _root_starts(problem, u0, frames[rest])
+    u_rest, cost_rest = np.empty((rest.size, u0.size)), np.empty(rest.size)
+    # A geometry still far from the subject's fits every marker loosely; root fits that leave no
+    # doubt about the heading then settle it without the search over every start.
+    if settled.any():
+        u_rest[settled], cost_rest[settled], _ = solve_batch(problem, starts[0, settled], frames[rest[settled]],
+                                                             tolerance=tolerance, max_iterations=max_iterations)
+    if (~settled).any():
+        u_rest[~settled], cost_rest[~settled] = _solve_all_starts(problem, frames[rest[~settled]], tolerance, max_iterations,
+                                                                  starts[:, ~settled])
     better = cost_rest < cost_first[rest]
     u_first[rest[better]], cost_first[rest[better]] = u_rest[better], cost_rest[better]
     return canonical_angles(problem, u_first, frames), cost_first
