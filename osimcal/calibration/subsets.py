@@ -1,12 +1,12 @@
 """Choosing the frames of a calibration's geometric stage.
 
 Frames are pooled across trials as (trial index, frame index) pairs. Three rules:
-- "random": a random subset (without replacement) — the paper's random subset; bootstrap
-  resamples for the uncertainty draw with replacement instead;
+- "random": a random subset (without replacement) — the paper's random subset;
 - "even": evenly spaced frames;
 - "diverse": the most diverse poses: k-means on the marker clouds (standardised), and from
   each cluster the frame nearest its centre.
-Deterministic for a given seed.
+Deterministic for a given seed. The uncertainty's bootstrap resamples blocks of consecutive
+frames (`block_bootstrap`), as long as the residuals stay correlated (`correlation_frames`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from scipy.cluster.vq import kmeans2
 
 from ..errors import ConfigError
 
-__all__ = ["choose_frames", "bootstrap_frames", "SUBSET_RULES"]
+__all__ = ["choose_frames", "correlation_frames", "block_bootstrap", "SUBSET_RULES"]
 
 SUBSET_RULES = ("random", "even", "diverse")
 
@@ -51,6 +51,36 @@ def choose_frames(candidates: np.ndarray, n: int, rule: str, seed: int, coordina
     return np.unique(chosen)
 
 
-def bootstrap_frames(C: int, n: int, rng) -> np.ndarray:
-    """n indices drawn with replacement from C candidates."""
-    return rng.integers(0, C, size=min(n, C) if C > 0 else 0)
+def correlation_frames(residuals, threshold: float = 0.1, min_blocks: int = 5) -> int:
+    """How many frames apart marker residuals stop being alike: the first lag at which their
+    autocorrelation (each marker axis demeaned; averaged over markers and axes) falls below
+    `threshold`, at most N / `min_blocks`.
+
+    residuals : (N, M, 3) model minus measured positions over a trial, NaN where absent.
+    """
+    r = np.asarray(residuals, dtype=float).reshape(residuals.shape[0], -1)
+    N = r.shape[0]
+    present = ~np.isnan(r)
+    counts = present.sum(axis=0)
+    r = np.where(present, r - np.nanmean(np.where(counts > 0, r, 0.0), axis=0), 0.0)
+    longest = max(1, N // min_blocks)
+    if N < 2 or not present.any():
+        return 1
+    spectrum = np.fft.rfft(r, n=2 * N, axis=0)
+    acf = np.fft.irfft(spectrum * spectrum.conj(), axis=0)[: longest + 1].sum(axis=1)
+    if acf[0] <= 0:
+        return 1
+    below = np.flatnonzero(acf / acf[0] < threshold)
+    return int(below[0]) if below.size else longest
+
+
+def block_bootstrap(frames: np.ndarray, block: int, rng) -> np.ndarray:
+    """A block-bootstrap resample of one trial's fitted frames: the trial cut into consecutive
+    blocks of `block` frames, as many blocks drawn with replacement as hold fitted frames, and
+    the positions (into `frames`) of the fitted frames in them. With noise correlated in time,
+    resampling single frames would treat neighbours as independent and give too narrow spreads."""
+    frames = np.asarray(frames)
+    ids = frames // max(1, int(block))
+    blocks = np.unique(ids)
+    drawn = rng.choice(blocks, size=blocks.size, replace=True)
+    return np.concatenate([np.flatnonzero(ids == b) for b in drawn])
