@@ -138,6 +138,22 @@ def test_first_frame_far_from_default_pose(shared):
     assert np.nanmax(result.errors) < 1e-6
 
 
+def test_heading_found_when_the_geometry_fits_loosely(shared):
+    """Markers of a subject 12 % larger than the model, facing the other way: no pose fits
+    well, the heading is settled by the pelvis fits alone, and it is the right one."""
+    from osimcal.calibration.geometry import scaled_model
+
+    model = load_model(shared("gait2392", "OutputReference/subject01_simbody.osim"))
+    bigger = scaled_model(model, np.full(len(model.bodies), 1.12))
+    q = _smooth_motion(model, n=20, seed=6)
+    turn = model.coordinate_index("pelvis_rotation")
+    q[:, turn] += np.pi * 0.9
+    result = inverse_kinematics(model, _synthetic_trial(bigger, q))
+    assert np.mean(result.rms) > 0.01  # it really fits loosely
+    error = np.angle(np.exp(1j * (result.q[:, turn] - q[:, turn])))
+    assert np.degrees(np.abs(error)).max() < 30.0  # the misfit tilts it (measured: up to 13 deg), never a quarter turn
+
+
 def test_missing_markers_and_failed_frames(shared, tmp_path):
     model = load_model(shared("arm26", "arm26.osim"))
     trial = read_markers(shared("arm26", "arm26_elbow_flex.trc"))
