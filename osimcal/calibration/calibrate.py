@@ -10,8 +10,9 @@ until their mean marker distance changes by less than `tolerance` (5 %) between 
 Then every frame of every trial is solved loosely with the calibrated geometry, a last geometric
 stage runs over evenly spread frames (`polish_frames`, poses refined with it), and the final IK of
 every frame starts from those poses.
-Afterwards the last geometric stage is repeated on block-bootstrap resamples of its frames, at
-the converged coordinates, to give every factor, length and offset a spread and a 95 % interval.
+Afterwards the last geometric stage is repeated on bootstrap resamples (trials, and blocks of
+frames within them), at the converged coordinates, to give every factor, length and offset a
+spread and a 95 % interval.
 """
 
 from __future__ import annotations
@@ -269,7 +270,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
         notes.append("not determined by the motion (near-singular directions of the geometric stage): " + ", ".join(weak))
     fitted = pairs if initial is not None else chosen  # the frames the final geometry was fitted on
     uncertainty = (_bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, params, options, theta, geometry_of,
-                              free, lower, upper) if options.bootstrap else {})
+                              free, lower, upper, static) if options.bootstrap else {})
     for n in notes:
         warnings.warn(n, OsimcalWarning, stacklevel=2)
     frames_used = [(trial_names[t], int(f), float(trials[trial_names[t]].times[f])) for t, f in chosen]
@@ -302,12 +303,16 @@ def _frames_ik(model, trial, frames, weights, initial=None):
 
 
 def _bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, params, options, theta, geometry_of, free, lower,
-               upper) -> dict:
-    """The final geometric stage repeated on B block-bootstrap resamples of the frames it was
-    fitted on (`fitted`, (trial, frame) pairs), started at the converged coordinates (refined with
-    the geometry when `options.joint`): spread and 95 % interval of every factor, offset and
-    length. Each trial's blocks are as long as its marker residuals stay correlated
-    (`correlation_frames`), so a skin artefact that lasts many frames counts once, not once per frame."""
+               upper, static=None) -> dict:
+    """The final geometric stage repeated on B resamples of the frames it was fitted on
+    (`fitted`, (trial, frame) pairs), started at the converged coordinates (refined with the
+    geometry when `options.joint`): spread and 95 % interval of every factor, offset and length.
+
+    Two levels. With two or more dynamic trials, the trials are drawn with replacement (each
+    trial's noise is its own: what varies between trials is what a new trial would change);
+    the static trial, a different kind of data, is always kept. Within every drawn trial, blocks
+    of frames as long as its marker residuals stay correlated (`correlation_frames`) are drawn
+    with replacement, so a skin artefact that lasts many frames counts once, not once per frame."""
     rng = np.random.default_rng(options.seed + 7919)
     blocks = {}
     for t in np.unique(fitted[:, 0]):
@@ -316,10 +321,13 @@ def _bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, par
         residuals[:, w == 0] = np.nan
         residuals[ik[name].failed] = np.nan
         blocks[t] = correlation_frames(residuals)
+    dynamic = [t for t in blocks if trial_names[t] != static]
+    kept = [t for t in blocks if trial_names[t] == static]
     samples, lengths = [], []
     for _ in range(options.bootstrap):
+        drawn = kept + (list(rng.choice(dynamic, size=len(dynamic), replace=True)) if len(dynamic) > 1 else dynamic)
         pairs = []
-        for t in blocks:
+        for t in drawn:
             rows = np.flatnonzero(fitted[:, 0] == t)
             pairs.append(fitted[rows[block_bootstrap(fitted[rows, 1], blocks[t], rng)]])
         pairs = np.concatenate(pairs)
@@ -355,6 +363,7 @@ def _bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, par
     return {
         "resamples": int(options.bootstrap),
         "block_frames": {trial_names[t]: int(b) for t, b in blocks.items()},
+        "trials_resampled": len(dynamic) > 1,
         "factors": {model.bodies[b].name: factor_stats(b) for b in range(len(model.bodies)) if params.follows[b] >= 0},
         "offsets_m": {n: stats(samples[:, params.n_factors + i], theta[params.n_factors + i]) for i, n in enumerate(params.displacement_names())},
         "lengths_m": {n: stats(lengths[:, i], length_hat[i]) for i, n in enumerate(length_names)},

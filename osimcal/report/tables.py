@@ -208,8 +208,8 @@ def bootstrap_table(results) -> Table:
             lo, hi = s.get("ci95", [None, None])
             rows.append([cal.name, name, _mm(lengths.get(name)), _mm(s.get("mean")), _mm(s.get("std")), _mm(lo), _mm(hi)])
     resamples = {c.name: (c.summary.get("uncertainty") or {}).get("resamples") for c in results.calibrations}
-    note = ("Last geometric stage repeated on block-bootstrap resamples of its frames, blocks as long as the marker"
-            " residuals stay correlated (" + ", ".join(f"{k}: {v}" for k, v in resamples.items() if v)
+    note = ("Last geometric stage repeated on bootstrap resamples: dynamic trials drawn with replacement when there are"
+            " several, and within each, blocks of frames as long as the marker residuals stay correlated (" + ", ".join(f"{k}: {v}" for k, v in resamples.items() if v)
             + " resamples); 95% interval: the value +- 1.96 SD." if rows else "")
     return Table("bootstrap", "Bootstrap intervals of the lengths", columns, rows, note)
 

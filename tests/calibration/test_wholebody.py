@@ -37,8 +37,14 @@ def test_default_job_from_the_readme(tmp_path, monkeypatch, capsys):
     truth = truth_lengths(model)
     errors = np.array([summary["segment_lengths_m"][k] - v for k, v in truth.items()])
     assert len(errors) == 20 and np.abs(errors).max() < 0.002, dict(zip(truth, np.round(1000 * errors, 2)))
-    # every length has a bootstrap interval
-    assert set(summary["uncertainty"]["lengths_m"]) == set(summary["segment_lengths_m"])
+    # every length has a bootstrap interval, and they are honest: throws drawn with replacement,
+    # blocks of frames within each; 19 of the 20 cover the truth (measured; the left hand's
+    # length is off by 1.7 mm in every throw alike, a bias no resampling shows)
+    uncertainty = summary["uncertainty"]
+    assert set(uncertainty["lengths_m"]) == set(summary["segment_lengths_m"])
+    assert uncertainty["trials_resampled"] and all(b > 5 for b in uncertainty["block_frames"].values())
+    covered = [uncertainty["lengths_m"][k]["ci95"][0] <= v <= uncertainty["lengths_m"][k]["ci95"][1] for k, v in truth.items()]
+    assert np.mean(covered) >= 0.9, dict(zip(truth, covered))
     # the filled-in setup repeats the run
     assert main(["-q", "calibrate", "--setup", str(folder / "setup_calibrate.xml"), "-o", str(tmp_path / "again")]) == 0
     again = json.loads((tmp_path / "again" / "calibration.json").read_text())
