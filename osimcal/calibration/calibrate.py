@@ -294,7 +294,9 @@ def _frames_ik(model, trial, frames, weights, initial=None):
     sub = dataclasses.replace(trial, times=trial.times[frames], positions=trial.positions[frames])
     problem, _ = build_problem(model, sub, weights)
     every = np.arange(len(frames))
-    loose = dict(tolerance=ITERATION_TOLERANCE, max_iterations=30)
+    # at most 15 iterations: on the first geometry, poses crawl along flat valleys that the next
+    # geometric stage reshapes anyway (30 gave the same calibration of gait2392 and the sample)
+    loose = dict(tolerance=ITERATION_TOLERANCE, max_iterations=15)
     if initial is None:
         u, _ = solve_from_first(problem, problem.base[model.independent], every, **loose)
     else:

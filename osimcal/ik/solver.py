@@ -233,11 +233,17 @@ def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi
     ranked_cost = np.take_along_axis(cost.reshape(frames.size, H), order, axis=1).T  # (H, F)
     settled = np.zeros(frames.size, dtype=bool)
     if H > 1:
-        R = kinematic_state(model, problem.full(ranked.reshape(H * frames.size, -1)), couple=False).R[:, root]
-        R = R.reshape(H, frames.size, 3, 3)
+        R = _root_rotation(problem, ranked.reshape(H * frames.size, -1)).reshape(H, frames.size, 3, 3)
         same = np.abs(R - R[:1]).max(axis=(2, 3)) < 1e-3
         settled = np.all(same[1:] | (ranked_cost[1:] > 4.0 * ranked_cost[:1]), axis=0)
     return np.concatenate([ranked, plain], axis=0), settled
+
+
+def _root_rotation(problem: IKProblem, u) -> np.ndarray:
+    """(n, 3, 3) orientation in ground of the (first) root body at independent values u (n, n_ind)."""
+    model = problem.model
+    root = next(b for b, body in enumerate(model.bodies) if body.parent == GROUND)
+    return kinematic_state(model, problem.full(u), couple=False).R[:, root]
 
 
 def _axis_of(joint, coordinate: int) -> np.ndarray:
@@ -316,10 +322,14 @@ def solve_robust(problem: IKProblem, u0, frames, *, tolerance: float = 1e-6, max
     starts, settled = _root_starts(problem, u0, frames[rest])
     u_rest, cost_rest = np.empty((rest.size, u0.size)), np.empty(rest.size)
     # A geometry still far from the subject's fits every marker loosely; root fits that leave no
-    # doubt about the heading then settle it without the search over every start.
-    if settled.any():
-        u_rest[settled], cost_rest[settled], _ = solve_batch(problem, starts[0, settled], frames[rest[settled]],
-                                                             tolerance=tolerance, max_iterations=max_iterations)
+    # doubt about the heading then settle it without the search over every start, and where the
+    # heading they settle is the model's own, the first solution stands.
+    own = np.abs(_root_rotation(problem, starts[0]) - _root_rotation(problem, first[rest])).max(axis=(1, 2)) < 1e-3
+    keep, turn = settled & own, settled & ~own
+    u_rest[keep], cost_rest[keep] = u_first[rest[keep]], cost_first[rest[keep]]
+    if turn.any():
+        u_rest[turn], cost_rest[turn], _ = solve_batch(problem, starts[0, turn], frames[rest[turn]], tolerance=tolerance,
+                                                       max_iterations=max_iterations)
     if (~settled).any():
         u_rest[~settled], cost_rest[~settled] = _solve_all_starts(problem, frames[rest[~settled]], tolerance, max_iterations,
                                                                   starts[:, ~settled])
