@@ -18,6 +18,7 @@ processed in chunks so that memory stays bounded on long trials.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -212,7 +213,11 @@ def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi
     headings = np.asarray(headings, dtype=float)
     H = headings.size
     targets = problem.targets[np.repeat(frames, H)][:, on_root]
-    sub = IKProblem(model, problem.markers[on_root], targets, problem.weights[on_root], root_free, problem.lower,
+    # The root and its markers alone: fitting it needs no other body's kinematics.
+    alone = dataclasses.replace(model, bodies=(dataclasses.replace(model.bodies[root], joint=0),),
+                                joints=(dataclasses.replace(joint, child=0),), frames={},
+                                markers=tuple(dataclasses.replace(model.markers[k], body=0) for k in problem.markers[on_root]))
+    sub = IKProblem(alone, np.arange(int(on_root.sum())), targets, problem.weights[on_root], root_free, problem.lower,
                     problem.upper, problem.base, np.zeros(0, int), np.zeros((targets.shape[0], 0)), np.zeros(0))
     u = np.repeat(np.broadcast_to(u0, (frames.size, u0.size)), H, axis=0)
     # Root translation at the centroid of its markers, turned to each heading about the vertical.
