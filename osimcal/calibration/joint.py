@@ -125,4 +125,3 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         if moved < 1e-6 or decrease < min_decrease:
             break
     return theta, q, {"cost": cost, "iterations": iteration}
-

@@ -127,22 +127,34 @@ def _jacobian(theta, problem: Stage1Problem, present, sw):
     return np.vstack([J.reshape(-1, P + D), reg])
 
 
-def bounded_step(S, b, theta, lo, hi, rounds: int = 8):
-    """Solve S step = b with theta + step kept in [lo, hi]: parameters on a bound that b pushes
-    outward stay there, and parameters the step would carry across a bound stop on it while the
-    others are solved again with that move fixed (an active set, instead of clipping a step that
-    was computed as if no bound existed)."""
-    held = ((theta <= lo + 1e-15) & (b < 0)) | ((theta >= hi - 1e-15) & (b > 0))
+def bounded_step(S, b, theta, lo, hi, rounds: int | None = None):
+    """The step minimising 1/2 s'Ss - b's with lo <= theta + s <= hi (S positive definite): an
+    active set. Parameters the free solution carries across a bound are held on it; held ones
+    whose gradient points back inside are released; repeated until neither happens (at most
+    `rounds`, 2 n + 2 by default). Unlike clipping a step computed as if no bound existed, the
+    result is the constrained minimum, so Levenberg-Marquardt keeps its fast steps."""
+    at_lo = (theta <= lo + 1e-15) & (b < 0)
+    at_hi = (theta >= hi - 1e-15) & (b > 0)
     step = np.zeros_like(theta)
-    for _ in range(rounds):
+    for _ in range(rounds or 2 * theta.size + 2):
+        step[at_lo] = lo[at_lo] - theta[at_lo]
+        step[at_hi] = hi[at_hi] - theta[at_hi]
+        held = at_lo | at_hi
         free = ~held
-        step[free] = np.linalg.solve(S[np.ix_(free, free)], b[free] - S[np.ix_(free, held)] @ step[held])
+        if free.any():
+            step[free] = np.linalg.solve(S[np.ix_(free, free)], b[free] - S[np.ix_(free, held)] @ step[held])
         target = theta + step
-        crossing = free & ((target < lo) | (target > hi))
-        if not crossing.any():
+        below, above = free & (target < lo), free & (target > hi)
+        if below.any() or above.any():
+            at_lo |= below
+            at_hi |= above
+            continue
+        gradient = S @ step - b
+        release = (at_lo & (gradient < 0)) | (at_hi & (gradient > 0))
+        if not release.any():
             break
-        step[crossing] = np.clip(target[crossing], lo[crossing], hi[crossing]) - theta[crossing]
-        held |= crossing
+        at_lo &= ~release
+        at_hi &= ~release
     return np.clip(theta + step, lo, hi) - theta
 
 

@@ -92,3 +92,25 @@ def test_segment_lengths_scale_with_factors(shared):
         assert scaled[key] == pytest.approx(1.1 * base[key])
     # femur length: hip to knee centre at the default knee angle, about 40 cm in gait2392
     assert base["femur_r->tibia_r"] == pytest.approx(0.3958, abs=2e-3)
+
+
+def test_bounded_step_is_the_box_constrained_minimum():
+    """The step of a quadratic model under box bounds, against scipy's bounded least squares."""
+    from scipy.optimize import lsq_linear
+
+    from osimcal.calibration.stage1 import bounded_step
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        n = 8
+        J = rng.normal(size=(30, n)) @ np.diag(rng.uniform(0.1, 3.0, n))
+        r = rng.normal(size=30) * 3.0
+        theta = rng.uniform(-1.0, 1.0, n)
+        lo, hi = np.full(n, -1.0), np.full(n, 1.0)
+        theta[:2] = (lo[0], hi[1])  # two parameters start on a bound
+        step = bounded_step(J.T @ J, -J.T @ r, theta, lo, hi)
+        # min |J (theta + s - theta) + r|^2 over lo <= theta + s <= hi
+        best = lsq_linear(J, -r + J @ theta, bounds=(lo, hi), tol=1e-12).x - theta
+        assert np.all(theta + step >= lo - 1e-12) and np.all(theta + step <= hi + 1e-12)
+        cost = lambda s: np.sum((J @ s + r) ** 2)  # noqa: E731
+        assert cost(step) <= cost(best) * (1 + 1e-6) + 1e-9, trial
