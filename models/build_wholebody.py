@@ -377,6 +377,13 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # The 40 markers (names = the seed lab's c3d labels, CusToM Marker_set2). Columns: name, body,
 # landmark (a skeleton point), skin offset (model axes; foot markers in the foot's axes), free local
 # axes (CusToM's calibrated axes: these markers are the uncertain ones, <fixed>false</fixed>), source.
+# One departure from CusToM's axes: the ASIS markers keep their lateral (z) coordinate, and only
+# the anterior one (x, the soft tissue in front of the iliac spine) is free. The ASIS is palpated
+# reliably sideways, and the inter-ASIS breadth is the caliper measure that hip-centre regressions
+# rest on (Davis et al. 1991; Bell et al. 1990). With z free as well, only the markers' small
+# vertical offsets measure the pelvis factor, which then rests on the hip and lumbar centres alone.
+# On sample throws with 3 mm of random skin noise it varied by 1.2 % from throw to throw (0.4 % with
+# z fixed), and the SideStep trial fits no worse (12.92 mm against 12.97). For CusToM's axes: "xz".
 MARKERS = [
     ("RFHD", "head", "RFHD", (0, 0, 0), "z", "front head / temple; AMMR Plug-in-Gait offset from C0-C1 (skull frame assumed parallel)"),
     ("RBHD", "head", "RBHD", (0, 0, 0), "yz", "back head / occiput; AMMR Plug-in-Gait offset from C0-C1"),
@@ -390,7 +397,7 @@ MARKERS = [
     ("RWRA", "radius_r", "RWRA", (0, 0, 0), "", "radial styloid (thumb side); from Holzbaur's wrist centre"),
     ("RWRB", "radius_r", "RWRB", (0, 0, 0), "y", "ulnar styloid (little-finger side), carried by the radius"),
     ("RCAR", "hand_r", "RCAR", (0, 0, 0), "", "back of the hand over the 3rd metacarpal head"),
-    ("RFWT", "pelvis", "asis_r", (SKIN, 0, 0), "xz", "ASIS; TLEM (S1)"),
+    ("RFWT", "pelvis", "asis_r", (SKIN, 0, 0), "x", "ASIS; TLEM (S1)"),
     ("RBWT", "pelvis", "psis_r", (-SKIN, 0, 0), "xz", "PSIS; TLEM (S1), left/right averaged"),
     ("RKNE", "femur_r", "epicondyle_lat_r", (0, 0, SKIN_JOINT), "", "lateral femoral epicondyle; TLEM (S1)"),
     ("RKNI", "femur_r", "epicondyle_med_r", (0, 0, -SKIN_JOINT), "yz", "medial femoral epicondyle; TLEM (S1)"),

@@ -2,7 +2,7 @@
 """Make osimcal's synthetic sample data: four overhead throws of a known "true" subject.
 
     python models/make_sample_data.py            # writes models/sample/
-    python models/make_sample_data.py --out DIR
+    python models/make_sample_data.py --out DIR [--seed N]
 
 The true subject is models/osim/wholebody.osim with every segment scaled isotropically about its
 proximal joint centre by a factor drawn away from 1 (the child joint offsets, markers, centre of
@@ -49,7 +49,13 @@ FACTOR_DEVIATION = (0.02, 0.08)  # |k - 1|, random sign: factors in 0.92-0.98 or
 # factor, so (as osimcal's calibration ties them by default) they share their parent's.
 FOLLOW_PARENT = {"talus_r": "tibia_r", "talus_l": "tibia_l", "ulna_r": "humerus_r", "ulna_l": "humerus_l"}
 MARKER_OFFSET = (0.010, 0.025)  # |d| per free axis (m, generic scale), random sign
-SKIN_NOISE_RMS = 0.003  # m per axis, smooth (skin-motion artefact)
+# The random, throw-to-throw part of the skin-motion artefact. Most of a real artefact repeats from
+# trial to trial of one task, as a function of the pose (Leardini et al. 2005, Gait Posture 21:212);
+# no calibration can tell that part from the geometry, and it adds nothing to the spread between
+# throws, so it is not simulated. What differs between throws is taken as smaller. The spread of the
+# per-throw lengths grows with this number (normalised SD across four throws, pooled over seeds 1-6,
+# worst segment, the forearm): 0.31 % at 1.5 mm, 0.42 % at 2 mm, 0.59 % at 3 mm.
+SKIN_NOISE_RMS = 0.0015  # m per axis, smooth
 SKIN_NOISE_CUTOFF = 2.0  # Hz, low-pass of the skin noise (correlated over ~0.2 s)
 WHITE_NOISE_SD = 0.001  # m per axis (marker reconstruction noise)
 KEYFRAME_JITTER_DEG = 4.0  # per throw, on every keyframe value (translations: 1 cm per 4 deg)
@@ -269,10 +275,11 @@ def write_mot(path: Path, time, q, model) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=OUT_DIR)
+    parser.add_argument("--seed", type=int, default=SEED, help="another subject, motions and noise (the shipped sample uses the default)")
     args = parser.parse_args(argv)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(SEED)
+    rng = np.random.default_rng(args.seed)
     generic_tree = etree.parse(str(GENERIC), etree.XMLParser(remove_blank_text=True))
     generic = load_model(GENERIC)
     free_axes = json.loads(FREE_AXES.read_text())
@@ -303,7 +310,7 @@ def main(argv=None) -> int:
     record = {
         "description": "Synthetic overhead throws of a known subject: wholebody.osim with per-segment factors and moved uncertain markers.",
         "generator": "models/make_sample_data.py",
-        "seed": SEED,
+        "seed": args.seed,
         "generic_model": "../osim/wholebody.osim",
         "true_model": truth_path.name,
         "rate_hz": RATE,

@@ -37,9 +37,9 @@ def test_default_job_from_the_readme(tmp_path, monkeypatch, capsys):
     truth = truth_lengths(model)
     errors = np.array([summary["segment_lengths_m"][k] - v for k, v in truth.items()])
     assert len(errors) == 20 and np.abs(errors).max() < 0.002, dict(zip(truth, np.round(1000 * errors, 2)))
-    # every length has a bootstrap interval, and they are honest: throws drawn with replacement,
-    # blocks of frames within each; 19 of the 20 cover the truth (measured; the left hand's
-    # length is off by 1.7 mm in every throw alike, a bias no resampling shows)
+    # (measured: at most 0.3 mm off.) Every length has a bootstrap interval, and they are honest:
+    # throws drawn with replacement, blocks of frames within each; all 20 cover the truth as
+    # measured, and the test allows two misses
     uncertainty = summary["uncertainty"]
     assert set(uncertainty["lengths_m"]) == set(summary["segment_lengths_m"])
     assert uncertainty["trials_resampled"] and all(b > 5 for b in uncertainty["block_frames"].values())
@@ -68,18 +68,10 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
     assert total == pytest.approx(setup.mass, rel=1e-9)
 
 
-PELVIS_AND_THIGHS = ("pelvis->femur_r", "pelvis->femur_l", "pelvis->thorax", "femur_r->tibia_r", "femur_l->tibia_l")
-
-
 def test_throws_calibrated_one_by_one_give_repeatable_lengths():
-    """The paper's Table 1: one calibration per trial. Measured on the four 3 s throws (3 mm
-    per axis of smooth skin noise, random in every throw): normalised SD 0.17-0.43 % for every
-    segment but the pelvis (1.2 %: +-2 mm on its hip and lumbar offsets) and the thighs
-    (0.50-0.58 %). The hip centres come from two epicondyle markers per thigh moving through a
-    throw's hip range; calibrating on all 300 frames instead of 100 leaves those figures as they
-    are, so they are the noise of one 3 s trial, not of the frame subset. The test holds every
-    other segment to the paper's 0.5 %, the thighs to 0.7 % and the pelvis to 1.5 %; the
-    issue's 0.5 % for the pelvis and thighs is not met."""
+    """The paper's Table 1: one calibration per trial, every segment's length within 0.5 %
+    (normalised SD across the four throws). Measured on the shipped throws: 0.06-0.38 %, the
+    forearms the widest; over generator seeds 1-6 (pooled), 0.09-0.31 %."""
     setup = default_setup()
     lengths = []
     for trial in setup.trial_files:
@@ -89,10 +81,8 @@ def test_throws_calibrated_one_by_one_give_repeatable_lengths():
         lengths.append(list(result.lengths.values()))
     lengths = np.array(lengths)
     sigma_n = dict(zip(result.lengths, lengths.std(axis=0, ddof=1) / lengths.mean(axis=0)))
-    shown = {k: round(100 * v, 2) for k, v in sigma_n.items()}
-    assert max(v for k, v in sigma_n.items() if k not in PELVIS_AND_THIGHS) < 0.005, shown
-    assert max(sigma_n[k] for k in PELVIS_AND_THIGHS[3:]) < 0.007, shown
-    assert max(sigma_n[k] for k in PELVIS_AND_THIGHS[:3]) < 0.015, shown
+    assert len(sigma_n) == 20
+    assert max(sigma_n.values()) < 0.005, {k: round(100 * v, 2) for k, v in sigma_n.items()}
 
 
 def test_real_sidestep_c3d(shared):
