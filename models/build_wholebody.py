@@ -383,7 +383,13 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # rest on (Davis et al. 1991; Bell et al. 1990). With z free as well, only the markers' small
 # vertical offsets measure the pelvis factor, which then rests on the hip and lumbar centres alone.
 # On sample throws with 3 mm of random skin noise it varied by 1.2 % from throw to throw (0.4 % with
-# z fixed), and the SideStep trial fits no worse (12.92 mm against 12.97). For CusToM's axes: "xz".
+# z fixed), and the SideStep trial fits as well (11.06 mm against 11.09). For CusToM's axes: "xz".
+# The foot's letters are not CusToM's letters. CusToM's foot frame has y along the foot (the toe at
+# -y, the heel at +y) and x up, so its calibrated "y" of HEE, TAR and TARI is the long axis of the
+# foot. Our foot frame is parallel to the model's (x forward, y up; the foot itself is turned out by
+# FOOT_TOE_OUT_DEG), so that axis is our x. Taking the letter as it stood freed the heel and
+# metatarsal markers vertically: on SideStep the heel marker, 45-60 mm further back on the subject
+# than on the model, could not follow, and the trial's mean distance was 12.92 mm (11.06 now).
 MARKERS = [
     ("RFHD", "head", "RFHD", (0, 0, 0), "z", "front head / temple; AMMR Plug-in-Gait offset from C0-C1 (skull frame assumed parallel)"),
     ("RBHD", "head", "RBHD", (0, 0, 0), "yz", "back head / occiput; AMMR Plug-in-Gait offset from C0-C1"),
@@ -403,9 +409,9 @@ MARKERS = [
     ("RKNI", "femur_r", "epicondyle_med_r", (0, 0, -SKIN_JOINT), "yz", "medial femoral epicondyle; TLEM (S1)"),
     ("RANE", "tibia_r", "malleolus_lat_r", (0, 0, SKIN_JOINT), "y", "lateral malleolus; TLEM (S1)"),
     ("RANI", "tibia_r", "malleolus_med_r", (0, 0, -SKIN_JOINT), "", "medial malleolus; TLEM (S1)"),
-    ("RHEE", "foot_r", "heel_r", (-SKIN, 0, 0), "y", "posterior calcaneus; TLEM (S1)"),
-    ("RTAR", "foot_r", "mt5_r", (0, 0, SKIN), "yz", "5th metatarsal head (lateral); TLEM (S1)"),
-    ("RTARI", "foot_r", "mt1_r", (0, 0, -SKIN), "yz", "1st metatarsal head (medial); TLEM (S1)"),
+    ("RHEE", "foot_r", "heel_r", (-SKIN, 0, 0), "x", "posterior calcaneus; TLEM (S1)"),
+    ("RTAR", "foot_r", "mt5_r", (0, 0, SKIN), "xz", "5th metatarsal head (lateral); TLEM (S1)"),
+    ("RTARI", "foot_r", "mt1_r", (0, 0, -SKIN), "xz", "1st metatarsal head (medial); TLEM (S1)"),
     ("RTOE", "foot_r", "toe_r", (0, 0, 0), "", "hallux; our estimate from the 1st metatarsal head (no primary landmark)"),
 ]
 MIDLINE_MARKERS = {"C7", "T10", "CLAV", "STRN"}

@@ -86,7 +86,9 @@ def test_throws_calibrated_one_by_one_give_repeatable_lengths():
 
 
 def test_real_sidestep_c3d(shared):
-    """The seed lab's SideStep trial (1.78 m, 80 kg, Z-up): names match, error at most 15 mm."""
+    """The seed lab's SideStep trial (1.78 m, 80 kg, Z-up): names match, and the mean marker
+    distance beats the seed toolbox's 12.0 mm with its own model (the issue's bound is 15 mm;
+    measured 11.06 mm)."""
     path = shared("c3d", "ChgtDirection04.c3d")
     model = load_model(MODELS / "osim" / "wholebody.osim")
     trial = read_markers(path, rotate="zup")
@@ -97,7 +99,7 @@ def test_real_sidestep_c3d(shared):
         result = calibrate(model, {"sidestep": trial}, height=1.78, mass=80.0)
     ik = result.ik["sidestep"]
     mean = float(np.nanmean(ik.errors[~ik.failed]))
-    assert mean <= 0.015, f"{1000 * mean:.2f} mm"
+    assert mean < 0.012, f"{1000 * mean:.2f} mm"
     assert result.history[-1]["mean_error_m"] < result.history[0]["mean_error_m"]
 
 
