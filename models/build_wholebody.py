@@ -137,9 +137,16 @@ TRUNK = {
     "T10": (-0.050, 0.188, 0.0),
     "CLAV": (0.095, 0.430, 0.0),
     "STRN": (0.17, 0.25, 0.0),  # uncertain: S8's sternum reference node was not traced
-    "FHD_from_c0c1": (0.115, 0.08, 0.045),
-    "BHD_from_c0c1": (-0.07, 0.09, 0.08),
 }
+# Head markers (a headband: front head over the temples, back head), from C0-C1, at 1.80 m, right
+# side. These are the seed lab's own sites (CusToM Marker_set2 skull positions, wholebody_model.md
+# section 3), taken from our C0-C1 node: CusToM's skull origin is its neck joint, which it places at
+# the top of the cervical spine. AMMR's Plug-in-Gait offsets (S8, front (0.115, 0.08, +-0.045), back
+# (-0.07, 0.09, +-0.08), in a skull frame whose orientation was not verified) put the front pair
+# 9 cm apart at the forehead, not at the temples. On the SideStep trial the subject's front pair is
+# 15 cm apart and its back pair 10 cm; with the same free axes the seed lab's sites fit it better
+# (mean distance 10.38 mm against 11.06).
+HEAD_MARKERS_FROM_C0C1 = {"RFHD": (0.090, 0.095, 0.065), "RBHD": (-0.080, 0.080, 0.070)}
 
 # Holzbaur 2005 (MoBL-ARMS body frames, S4; acromion from arm26, S5), right arm. Each child's
 # origin in its parent's frame; all frames parallel at q = 0 (x anterior, y up, z right).
@@ -275,8 +282,8 @@ def standing_skeleton() -> tuple[dict, dict]:
         P[name] = thorax.point(S[name])
     P["midhip_trunk"] = thorax.point(S["midhip"])  # de Zee's own mid-hip node (for de Leva's trunk axis)
     P["vertex"] = thorax.point(S["c0c1"] + (0, TRUNK["vertex_above_c0c1"], 0))
-    P["RFHD"] = thorax.point(S["c0c1"] + S["FHD_from_c0c1"])
-    P["RBHD"] = thorax.point(S["c0c1"] + S["BHD_from_c0c1"])
+    for name, offset in HEAD_MARKERS_FROM_C0C1.items():
+        P[name] = P["c0c1"] + _v(offset)
     P["sc_r"] = thorax.point(S["ij"] + S["sc_from_ij"])
 
     # arms (Holzbaur): SC joint on de Zee's SC node, girdle retracted about the vertical
@@ -377,13 +384,16 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # The 40 markers (names = the seed lab's c3d labels, CusToM Marker_set2). Columns: name, body,
 # landmark (a skeleton point), skin offset (model axes; foot markers in the foot's axes), free local
 # axes (CusToM's calibrated axes: these markers are the uncertain ones, <fixed>false</fixed>), source.
-# One departure from CusToM's axes: the ASIS markers keep their lateral (z) coordinate, and only
+# Three departures from CusToM's axes. The ASIS markers keep their lateral (z) coordinate; only
 # the anterior one (x, the soft tissue in front of the iliac spine) is free. The ASIS is palpated
 # reliably sideways, and the inter-ASIS breadth is the caliper measure that hip-centre regressions
 # rest on (Davis et al. 1991; Bell et al. 1990). With z free as well, only the markers' small
 # vertical offsets measure the pelvis factor, which then rests on the hip and lumbar centres alone.
 # On sample throws with 3 mm of random skin noise it varied by 1.2 % from throw to throw (0.4 % with
 # z fixed), and the SideStep trial fits as well (11.06 mm against 11.09). For CusToM's axes: "xz".
+# The front head markers are also free forward (x): a headband's markers sit on no bony landmark,
+# and CusToM frees x and z of its other head-mounted markers (Marker_set3's GLASS1-4). On SideStep
+# this takes the mean distance from 10.38 to 9.61 mm.
 # The foot's letters are not CusToM's letters. CusToM's foot frame has y along the foot (the toe at
 # -y, the heel at +y) and x up, so its calibrated "y" of HEE, TAR and TARI is the long axis of the
 # foot. Our foot frame is parallel to the model's (x forward, y up; the foot itself is turned out by
@@ -391,8 +401,8 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # metatarsal markers vertically: on SideStep the heel marker, 45-60 mm further back on the subject
 # than on the model, could not follow, and the trial's mean distance was 12.92 mm (11.06 now).
 MARKERS = [
-    ("RFHD", "head", "RFHD", (0, 0, 0), "z", "front head / temple; AMMR Plug-in-Gait offset from C0-C1 (skull frame assumed parallel)"),
-    ("RBHD", "head", "RBHD", (0, 0, 0), "yz", "back head / occiput; AMMR Plug-in-Gait offset from C0-C1"),
+    ("RFHD", "head", "RFHD", (0, 0, 0), "xz", "front head / temple (headband); the seed lab's site from C0-C1"),
+    ("RBHD", "head", "RBHD", (0, 0, 0), "yz", "back head (headband); the seed lab's site from C0-C1"),
     ("C7", "thorax", "C7", (0, 0, 0), "xy", "C7 spinous process; de Zee C7-T1 node + AMMR offset"),
     ("T10", "thorax", "T10", (0, 0, 0), "y", "T10 spinous process; de Zee T11-T12 node + AMMR offset"),
     ("CLAV", "thorax", "CLAV", (0, 0, 0), "x", "jugular notch; de Zee + AMMR offset"),
@@ -538,7 +548,7 @@ def rounded_hull(spheres, subdivisions: int = 1) -> trimesh.Trimesh:
 
 
 def skull(P) -> trimesh.Trimesh:
-    """Ellipsoid whose top is the vertex (0.14 m above C0-C1, de Zee) and whose front reaches the forehead markers."""
+    """Ellipsoid whose top is the vertex (0.14 m above C0-C1, de Zee) and whose front is 0.14 m ahead of C0-C1."""
     s = TRUNK_SCALE
     radii = _v([0.10, 0.085, 0.078]) * s
     centre = P["vertex"] - (0, radii[1], 0) + (0.04 * s, 0, 0)

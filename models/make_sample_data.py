@@ -54,7 +54,7 @@ MARKER_OFFSET = (0.010, 0.025)  # |d| per free axis (m, generic scale), random s
 # no calibration can tell that part from the geometry, and it adds nothing to the spread between
 # throws, so it is not simulated. What differs between throws is taken as smaller. The spread of the
 # per-throw lengths grows with this number (normalised SD across four throws, pooled over seeds 1-6,
-# worst segment, the forearm): 0.31 % at 1.5 mm, 0.42 % at 2 mm, 0.59 % at 3 mm.
+# worst segment, the pelvis): 0.27 % at 1.5 mm, 0.35 % at 2 mm, 0.53 % at 3 mm.
 SKIN_NOISE_RMS = 0.0015  # m per axis, smooth
 SKIN_NOISE_CUTOFF = 2.0  # Hz, low-pass of the skin noise (correlated over ~0.2 s)
 WHITE_NOISE_SD = 0.001  # m per axis (marker reconstruction noise)

@@ -70,8 +70,8 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
 
 def test_throws_calibrated_one_by_one_give_repeatable_lengths():
     """The paper's Table 1: one calibration per trial, every segment's length within 0.5 %
-    (normalised SD across the four throws). Measured on the shipped throws: 0.06-0.38 %, the
-    forearms the widest; over generator seeds 1-6 (pooled), 0.09-0.31 %."""
+    (normalised SD across the four throws). Measured on the shipped throws: 0.07-0.17 %; over
+    generator seeds 1-6 (pooled), 0.07-0.27 %, the pelvis the widest."""
     setup = default_setup()
     lengths = []
     for trial in setup.trial_files:
@@ -88,7 +88,7 @@ def test_throws_calibrated_one_by_one_give_repeatable_lengths():
 def test_real_sidestep_c3d(shared):
     """The seed lab's SideStep trial (1.78 m, 80 kg, Z-up): names match, and the mean marker
     distance beats the seed toolbox's 12.0 mm with its own model (the issue's bound is 15 mm;
-    measured 11.06 mm)."""
+    measured 9.59 mm)."""
     path = shared("c3d", "ChgtDirection04.c3d")
     model = load_model(MODELS / "osim" / "wholebody.osim")
     trial = read_markers(path, rotate="zup")

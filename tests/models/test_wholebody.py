@@ -121,7 +121,7 @@ def test_free_axes_file_and_fixed_flags(whole):
     for m in whole.markers:
         assert set(free[m.name]) <= {"x", "y", "z"} and len(set(free[m.name])) == len(free[m.name])
         assert m.fixed == (not free[m.name]), m.name
-    assert sum(len(v) for v in free.values()) == 43  # CusToM's 45 less the ASIS lateral axes
+    assert sum(len(v) for v in free.values()) == 45  # CusToM's 45, less the ASIS lateral axes, plus the front head's x
     assert sum(bool(v) for v in free.values()) == 28
 
 
