@@ -393,7 +393,7 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # z fixed), and the SideStep trial fits as well (11.06 mm against 11.09). For CusToM's axes: "xz".
 # The front head markers are also free forward (x): a headband's markers sit on no bony landmark,
 # and CusToM frees x and z of its other head-mounted markers (Marker_set3's GLASS1-4). On SideStep
-# this takes the mean distance from 10.38 to 9.61 mm.
+# this takes the mean distance from 10.38 to 9.59 mm.
 # The foot's letters are not CusToM's letters. CusToM's foot frame has y along the foot (the toe at
 # -y, the heel at +y) and x up, so its calibrated "y" of HEE, TAR and TARI is the long axis of the
 # foot. Our foot frame is parallel to the model's (x forward, y up; the foot itself is turned out by
