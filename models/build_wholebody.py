@@ -390,7 +390,8 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # rest on (Davis et al. 1991; Bell et al. 1990). With z free as well, only the markers' small
 # vertical offsets measure the pelvis factor, which then rests on the hip and lumbar centres alone.
 # On sample throws with 3 mm of random skin noise it varied by 1.2 % from throw to throw (0.4 % with
-# z fixed), and the SideStep trial fits as well (11.06 mm against 11.09). For CusToM's axes: "xz".
+# z fixed), and SideStep fits as well (11.06 mm against 11.09, before the head changes). For
+# CusToM's axes: "xz".
 # The front head markers are also free forward (x): a headband's markers sit on no bony landmark,
 # and CusToM frees x and z of its other head-mounted markers (Marker_set3's GLASS1-4). On SideStep
 # this takes the mean distance from 10.38 to 9.59 mm.
@@ -399,7 +400,7 @@ ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 # foot. Our foot frame is parallel to the model's (x forward, y up; the foot itself is turned out by
 # FOOT_TOE_OUT_DEG), so that axis is our x. Taking the letter as it stood freed the heel and
 # metatarsal markers vertically: on SideStep the heel marker, 45-60 mm further back on the subject
-# than on the model, could not follow, and the trial's mean distance was 12.92 mm (11.06 now).
+# than on the model, could not follow: 12.92 mm, against 11.06 mm with the axis translated.
 MARKERS = [
     ("RFHD", "head", "RFHD", (0, 0, 0), "xz", "front head / temple (headband); the seed lab's site from C0-C1"),
     ("RBHD", "head", "RBHD", (0, 0, 0), "yz", "back head (headband); the seed lab's site from C0-C1"),

@@ -50,11 +50,13 @@ FACTOR_DEVIATION = (0.02, 0.08)  # |k - 1|, random sign: factors in 0.92-0.98 or
 FOLLOW_PARENT = {"talus_r": "tibia_r", "talus_l": "tibia_l", "ulna_r": "humerus_r", "ulna_l": "humerus_l"}
 MARKER_OFFSET = (0.010, 0.025)  # |d| per free axis (m, generic scale), random sign
 # The random, throw-to-throw part of the skin-motion artefact. Most of a real artefact repeats from
-# trial to trial of one task, as a function of the pose (Leardini et al. 2005, Gait Posture 21:212);
-# no calibration can tell that part from the geometry, and it adds nothing to the spread between
-# throws, so it is not simulated. What differs between throws is taken as smaller. The spread of the
-# per-throw lengths grows with this number (normalised SD across four throws, pooled over seeds 1-6,
-# worst segment, the pelvis): 0.27 % at 1.5 mm, 0.35 % at 2 mm, 0.53 % at 3 mm.
+# trial to trial of one task, as a function of the pose (Leardini et al. 2005, Gait Posture 21:212).
+# That part is not simulated: no calibration can tell it from the geometry, so it would bias the
+# lengths against the truth the sample is scored on. Tried and not kept: 3 mm RMS per axis, linear
+# in the adjacent joint angles, zero mean over the throw (seeds 1-3): per-throw lengths then missed
+# the truth by up to 4.8 mm (upper arms, forearms), and the pelvis spread by 0.52 % from throw to
+# throw. The spread grows with the random part (normalised SD across four throws, pooled over seeds
+# 1-6, worst segment, the pelvis): 0.27 % at 1.5 mm, 0.35 % at 2 mm, 0.53 % at 3 mm.
 SKIN_NOISE_RMS = 0.0015  # m per axis, smooth
 SKIN_NOISE_CUTOFF = 2.0  # Hz, low-pass of the skin noise (correlated over ~0.2 s)
 WHITE_NOISE_SD = 0.001  # m per axis (marker reconstruction noise)
