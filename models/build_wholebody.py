@@ -7,8 +7,9 @@
 
 Writes wholebody_legs.osim (pelvis root, legs; Klein Horsman et al. 2007), wholebody_trunk.osim
 (lumbar spine + thorax, head; de Zee et al. 2007), wholebody_arms.osim (shoulder girdles and arms;
-Holzbaur et al. 2005, on a thorax root), wholebody.osim (the three joined), Geometry/*.stl and
-wholebody_free_axes.json, wholebody_tied.json. All sources, choices and counts are documented in
+Holzbaur et al. 2005, on a thorax root), wholebody.osim (the three joined), wholebody_sc.osim (the
+same with 2 sternoclavicular DoF per side), Geometry/*.stl, and beside each whole model its
+<model>_free_axes.json and <model>_tied.json. All sources, choices and counts are documented in
 models/osim/README.md.
 
 How the numbers become a model:
@@ -378,6 +379,13 @@ JOINTS = {
     "radius_r": ("radioulnar_r", [("pro_sup_r", "radioulnar_r", (-90, 90))]),  # pronation positive, 0 = neutral
     "hand_r": ("wrist_r", [("wrist_flex_r", "wrist_flexion_r", (-70, 80)), ("wrist_dev_r", "wrist_deviation_r", (-25, 35))]),
 }
+# wholebody_sc.osim, the same model with 2 sternoclavicular DoF per side (36 articular DoF): for real
+# data, where the shoulders move. On the seed lab's SideStep trial the welded girdle leaves the
+# acromion markers 19-20 mm off, and the mean distance is 9.6 mm; with these DoF, 7.8 mm. The
+# order and ranges are CusToM's clavicle chain (wholebody_model.md: protraction about the vertical,
+# +-30 deg, then elevation, 11.5 deg down to 45 deg up); the axes are the model's y and -x, within
+# 8 deg of MoBL's SC axes (S4). Positive: the lateral end forward, and up. q = 0 is wholebody.osim's pose.
+SC_COORDINATES = [("sc_protraction_r", Y, (-30, 30)), ("sc_elevation_r", (-1.0, 0.0, 0.0), (-11.5, 45))]
 ROOT_ROTATIONS = [("tilt", Z, (-90, 90)), ("list", X, (-90, 90)), ("rotation", Y, (-180, 180))]
 ROOT_TRANSLATION_RANGE = (-10.0, 10.0)  # m
 
@@ -573,8 +581,9 @@ def mirrored_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 # =================================================================================================
 # 7. The numeric model (both sides) and its XML
 # =================================================================================================
-def model_data() -> dict:
-    """Bodies, joints and markers of the whole model, both sides, in numbers (body frames)."""
+def model_data(sternoclavicular_dof: bool = False) -> dict:
+    """Bodies, joints and markers of the whole model, both sides, in numbers (body frames); with
+    `sternoclavicular_dof`, the girdles move on SC_COORDINATES instead of being welded."""
     P, A = standing_skeleton()
     inertia = inertial_properties(P)
     origins, bodies, joints, markers = {}, [], {}, []
@@ -594,6 +603,8 @@ def model_data() -> dict:
         if parent is None:
             continue
         jname, coords = JOINTS[name_r]
+        if sternoclavicular_dof and name_r == "scapula_r":
+            coords = SC_COORDINATES
         spec = []
         for cname, axis, (lo, hi) in coords:
             a = A[axis] if isinstance(axis, str) else _v(axis)
@@ -788,8 +799,9 @@ PARTS = [
     ("wholebody_arms.osim", "shoulder girdles and arms (Holzbaur 2005) on a thorax root", ["thorax"] + _both_sides(ARM_BODIES)),
 ]
 WHOLE = "wholebody.osim"
-FREE_AXES = "wholebody_free_axes.json"
-TIED = "wholebody_tied.json"
+SC_VARIANT = "wholebody_sc.osim"
+FREE_AXES = "_free_axes.json"  # beside each whole model: <model stem>_free_axes.json
+TIED = "_tied.json"
 # Bodies whose calibration factor follows their parent's. The shoulder girdle (clavicle + scapula)
 # carries only the acromion marker, and its length (sternoclavicular joint to glenohumeral centre)
 # is otherwise fixed by the glenohumeral centre that the arm's motion locates: on 3 s throws with
@@ -854,10 +866,23 @@ def write_parts(data: dict, out: Path) -> list[Path]:
     for file, title, bodies in PARTS:
         write_xml(part_document(data, file.removesuffix(".osim"), title, bodies), out / file)
         paths.append(out / file)
-    rows = [f"  {json.dumps(m['name'])}: {json.dumps(m['free'])}" for m in data["markers"]]
-    (out / FREE_AXES).write_text("{\n" + ",\n".join(rows) + "\n}\n")
-    (out / TIED).write_text(json.dumps(list(TIED_TO_PARENT)) + "\n")
     return paths
+
+
+def write_calibration_files(data: dict, model_path: Path) -> None:
+    """<model>_free_axes.json and <model>_tied.json beside a whole model."""
+    rows = [f"  {json.dumps(m['name'])}: {json.dumps(m['free'])}" for m in data["markers"]]
+    model_path.with_name(model_path.stem + FREE_AXES).write_text("{\n" + ",\n".join(rows) + "\n}\n")
+    model_path.with_name(model_path.stem + TIED).write_text(json.dumps(list(TIED_TO_PARENT)) + "\n")
+
+
+def sternoclavicular_variant(data: dict):
+    """wholebody_sc.osim: every body of the parts, in their order, with the tables' joints."""
+    bodies = list(dict.fromkeys(b for _, _, names in PARTS for b in names))
+    tree = part_document(data, SC_VARIANT.removesuffix(".osim"), "", bodies)
+    tree.getroot()[0].text = (f" osimcal whole-body model with sternoclavicular DoF, {_counts(tree)} (17 anatomical joints, "
+                              "36 articular DoF + 6 root DoF); generated by models/build_wholebody.py ")
+    return tree
 
 
 def main(argv=None) -> int:
@@ -870,6 +895,11 @@ def main(argv=None) -> int:
     paths = [args.out / file for file, _, _ in PARTS] if args.assemble_only else write_parts(data, args.out)
     whole = assemble(paths, data)
     write_xml(whole, args.out / WHOLE)
+    if not args.assemble_only:
+        write_calibration_files(data, args.out / WHOLE)
+        variant = model_data(sternoclavicular_dof=True)
+        write_xml(sternoclavicular_variant(variant), args.out / SC_VARIANT)
+        write_calibration_files(variant, args.out / SC_VARIANT)
     print(f"{args.out / WHOLE}: {_counts(whole)}; ground (sole) at y = {num(round(data['floor'][1], 4))} m, "
           f"standing height {num(round(data['vertex'][1] - data['floor'][1], 4))} m")
     return 0

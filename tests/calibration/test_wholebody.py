@@ -85,12 +85,14 @@ def test_throws_calibrated_one_by_one_give_repeatable_lengths():
     assert max(sigma_n.values()) < 0.005, {k: round(100 * v, 2) for k, v in sigma_n.items()}
 
 
-def test_real_sidestep_c3d(shared):
+@pytest.mark.parametrize("model_file, bound, acromion_bound", [("wholebody.osim", 0.012, 0.025), ("wholebody_sc.osim", 0.009, 0.012)])
+def test_real_sidestep_c3d(shared, model_file, bound, acromion_bound):
     """The seed lab's SideStep trial (1.78 m, 80 kg, Z-up): names match, and the mean marker
-    distance beats the seed toolbox's 12.0 mm with its own model (the issue's bound is 15 mm;
-    measured 9.59 mm)."""
+    distance beats the seed toolbox's 12.0 mm with its own model (the issue's bound is 15 mm).
+    Measured: 9.59 mm with the welded girdles, acromions 20 and 19 mm; 7.80 mm with the SC DoF,
+    acromions 8 and 7 mm."""
     path = shared("c3d", "ChgtDirection04.c3d")
-    model = load_model(MODELS / "osim" / "wholebody.osim")
+    model = load_model(MODELS / "osim" / model_file)
     trial = read_markers(path, rotate="zup")
     match = match_markers(trial.names, model.marker_names)
     assert len(match.pairs) >= 38
@@ -98,8 +100,10 @@ def test_real_sidestep_c3d(shared):
         warnings.simplefilter("ignore", OsimcalWarning)
         result = calibrate(model, {"sidestep": trial}, height=1.78, mass=80.0)
     ik = result.ik["sidestep"]
+    per_marker = dict(zip(result.generic.marker_names, np.nanmean(ik.errors[~ik.failed], axis=0)))
     mean = float(np.nanmean(ik.errors[~ik.failed]))
-    assert mean < 0.012, f"{1000 * mean:.2f} mm"
+    assert mean < bound, f"{1000 * mean:.2f} mm"
+    assert max(per_marker["RSHO"], per_marker["LSHO"]) < acromion_bound, {k: per_marker[k] for k in ("RSHO", "LSHO")}
     assert result.history[-1]["mean_error_m"] < result.history[0]["mean_error_m"]
 
 

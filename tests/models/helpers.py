@@ -14,7 +14,8 @@ OSIM = MODELS / "osim"
 SAMPLE = MODELS / "sample"
 GEOMETRY = OSIM / "Geometry"
 SHIPPED = ["wholebody.osim", "wholebody_legs.osim", "wholebody_trunk.osim", "wholebody_arms.osim"]
-SHIPPED_PATHS = [OSIM / name for name in SHIPPED] + [SAMPLE / "truth_subject.osim"]
+VARIANTS = ["wholebody_sc.osim"]  # generated from the tables, not assembled from the parts
+SHIPPED_PATHS = [OSIM / name for name in SHIPPED + VARIANTS] + [SAMPLE / "truth_subject.osim"]
 
 
 def documented_counts() -> dict:

@@ -11,13 +11,14 @@ import pytest
 
 from osimcal.model import load_model
 from tests.builders import OpenSimOracle, random_poses
-from tests.models.helpers import GEOMETRY, OSIM, SHIPPED, SHIPPED_PATHS, documented_counts, mesh_points
+from tests.models.helpers import GEOMETRY, OSIM, SHIPPED, SHIPPED_PATHS, VARIANTS, documented_counts, mesh_points
 
 EXPECTED = {  # bodies, joints, coordinates, markers (the README documents the same numbers)
     "wholebody.osim": (21, 21, 38, 40),
     "wholebody_legs.osim": (9, 9, 18, 20),
     "wholebody_trunk.osim": (2, 2, 9, 8),
     "wholebody_arms.osim": (11, 11, 20, 16),
+    "wholebody_sc.osim": (21, 21, 42, 40),
 }
 
 
@@ -32,7 +33,7 @@ def test_loads_in_opensim_and_osimcal(osim, path):
     assert model.getMarkerSet().getSize() == len(ours.markers)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", SHIPPED + VARIANTS)
 def test_opensim_counts_are_the_documented_ones(osim, name):
     model = osim.Model(str(OSIM / name))
     model.initSystem()
@@ -53,6 +54,33 @@ def test_dof_counting_of_the_paper(whole):
     second_halves = {f"{name}_{side}" for name in ("radioulnar", "subtalar") for side in "rl"}
     assert second_halves <= set(whole.joint_names)
     assert len(whole.bodies) == 21 and len(set(whole.joint_names) - second_halves) == 17
+
+
+def test_sternoclavicular_variant(whole):
+    """wholebody_sc.osim is wholebody.osim with 2 SC coordinates per side: the same model at SC = 0,
+    and positive values move the acromion forward (protraction) and up (elevation), on both sides."""
+    sc = load_model(OSIM / "wholebody_sc.osim")
+    added = sorted(set(sc.coordinate_names) - set(whole.coordinate_names))
+    assert added == ["sc_elevation_l", "sc_elevation_r", "sc_protraction_l", "sc_protraction_r"]
+    assert sc.marker_names == whole.marker_names and sc.body_names == whole.body_names
+    q = random_poses(whole, 5, seed=3)
+    q_sc = np.zeros((5, len(sc.coordinates)))
+    for i, name in enumerate(whole.coordinate_names):
+        q_sc[:, sc.coordinate_index(name)] = q[:, i]
+    np.testing.assert_allclose(sc.marker_positions(q_sc), whole.marker_positions(q), atol=1e-12)
+    at_rest = sc.marker_positions(np.zeros((1, len(sc.coordinates))))[0]
+
+    def acromion_moves(coordinate, side):
+        q1 = np.zeros((1, len(sc.coordinates)))
+        q1[0, sc.coordinate_index(f"{coordinate}_{side}")] = np.radians(10)
+        marker = sc.marker_index(f"{side.upper()}SHO")
+        return sc.marker_positions(q1)[0, marker] - at_rest[marker]
+
+    for coordinate, axis in (("sc_protraction", 0), ("sc_elevation", 1)):
+        right, left = acromion_moves(coordinate, "r"), acromion_moves(coordinate, "l")
+        assert right[axis] > 0.01, (coordinate, right)
+        np.testing.assert_allclose(left, right * (1, 1, -1), atol=1e-12)  # the left side mirrors the right
+    assert json.loads((OSIM / "wholebody_sc_free_axes.json").read_text()) == json.loads((OSIM / "wholebody_free_axes.json").read_text())
 
 
 @pytest.mark.parametrize("path", SHIPPED_PATHS, ids=lambda p: p.name)
@@ -158,7 +186,8 @@ def test_meshes_are_shipped(whole):
 def test_generator_is_deterministic(tmp_path):
     script = OSIM.parent / "build_wholebody.py"
     subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], check=True, capture_output=True)
-    for name in SHIPPED + ["wholebody_free_axes.json", "wholebody_tied.json"]:
+    calibration_files = [n.removesuffix(".osim") + suffix for n in ("wholebody.osim", *VARIANTS) for suffix in ("_free_axes.json", "_tied.json")]
+    for name in SHIPPED + VARIANTS + calibration_files:
         assert (tmp_path / name).read_bytes() == (OSIM / name).read_bytes(), name
     for mesh in GEOMETRY.glob("*.stl"):
         assert (tmp_path / "Geometry" / mesh.name).read_bytes() == mesh.read_bytes(), mesh.name
