@@ -205,8 +205,12 @@ def _cmd_calibrate(args) -> int:
         truth = truth_lengths(result.generic)
     print_result(result, setup, truth)
     print(f"outputs in {Path(setup.results_directory or 'calibration_out').resolve()}:")
+    meshes = [p for p in written if Path(p).parent.name == "Geometry"]
     for path in written:
-        print(f"  {Path(path).name}")
+        if path not in meshes:
+            print(f"  {Path(path).name}")
+    if meshes:
+        print(f"  Geometry/ ({len(meshes)} meshes the calibrated model uses)")
     _cmd_report(argparse.Namespace(outdir=Path(setup.results_directory or "calibration_out"), compare=None))
     return 0
 

@@ -1,7 +1,8 @@
-"""Files of a calibration: the calibrated .osim, per-trial IK .mot and marker-error .sto, and
-calibration.json (inputs, seed, frames used, every iteration, factors, lengths, offsets with
-their intervals, warnings). Everything is written to temporary files, then renamed; a
-half-finished run leaves no partial file in the output folder.
+"""Files of a calibration: the calibrated .osim, a copy in Geometry/ of the meshes it uses (those
+that can be found), per-trial IK .mot and marker-error .sto, and calibration.json (inputs, seed,
+frames used, every iteration, factors, lengths, offsets with their intervals, warnings).
+Everything is written to temporary files, then renamed; a half-finished run leaves no partial
+file in the output folder.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..atomic import atomic_write
 from ..ik import write_ik_outputs
+from ..mesh.lookup import copy_model_meshes
 from ..model.parse import model_element, model_from_tree
 from ..model.xmlutil import child, elements
 from ..model.write import write_model
@@ -95,6 +97,7 @@ def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None 
     written = []
     calibrated = calibrated_document_model(result, mass=mass)
     written.append(write_model(calibrated, outdir / f"{stem}_calibrated.osim", inputs=input_files))
+    written += copy_model_meshes(result.generic, outdir)  # the calibrated model renders from outdir
     for name, r in result.ik.items():
         written += write_ik_outputs(result.model, r, outdir / f"{name}_ik.mot", outdir / f"{name}_marker_errors.sto", inputs=input_files)
     summary = result_summary(result, inputs=inputs)

@@ -16,7 +16,8 @@ from ..model.parse import component_path, model_element
 from ..model.xmlutil import text_of
 from .vtp import MeshFormatError, read_vtp
 
-__all__ = ["search_dirs", "find_mesh", "find_model_meshes", "require_meshes", "mesh_elements", "load_mesh", "MeshNotFoundError", "MESH_SUFFIXES"]
+__all__ = ["search_dirs", "find_mesh", "find_model_meshes", "require_meshes", "copy_model_meshes", "mesh_elements", "load_mesh",
+           "MeshNotFoundError", "MESH_SUFFIXES"]
 
 MESH_SUFFIXES = (".vtp", ".stl", ".obj", ".ply")
 
@@ -99,6 +100,27 @@ def require_meshes(model, search_paths=(), allow_missing: bool = False, mesh_fil
             raise MeshNotFoundError(message + "; or allow missing meshes (--allow-missing-meshes)")
         warnings.warn(message + "; these meshes are left out", OsimcalWarning, stacklevel=3)
     return found
+
+
+def copy_model_meshes(model, out_dir, search_paths=()) -> list[Path]:
+    """Copy the mesh files of `model` that can be found into `out_dir`/Geometry under their
+    ``mesh_file`` names, so that a model written into `out_dir` renders in OpenSim without a
+    geometry path. Meshes that are not found are left to OpenSim's own search; returns the copies."""
+    from ..atomic import atomic_write
+
+    geometry = Path(out_dir) / "Geometry"
+    copies = []
+    for name, source in find_model_meshes(model, search_paths, warn=False).items():
+        if source is None or Path(name).is_absolute():
+            continue
+        target = geometry / name
+        if target.exists() and target.resolve() == source.resolve():
+            continue  # writing beside the generic model: its own mesh is already there
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_write(target, "wb", inputs=(source,), encoding=None) as handle:
+            handle.write(source.read_bytes())
+        copies.append(target)
+    return copies
 
 
 def mesh_elements(tree) -> list:

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from osimcal.calibration import CalibrationOptions, calibrate
+from osimcal.calibration import CalibrationOptions, calibrate, write_calibration
 from osimcal.calibration.default_job import declared_ties, default_setup, free_axes, models_folder, truth_lengths
 from osimcal.cli import main
 from osimcal.errors import ConfigError, OsimcalWarning
 from osimcal.mocap import match_markers, read_markers
+from osimcal.mesh import find_model_meshes
 from osimcal.model import load_model
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
@@ -58,14 +59,33 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
         warnings.simplefilter("ignore", OsimcalWarning)
         result = calibrate(setup.model_file, list(setup.trial_files[:1]), height=setup.height, mass=setup.mass,
                            rotate="zup", options=CalibrationOptions(max_iterations=2, polish_frames=0))
-    from osimcal.calibration import write_calibration
-
     write_calibration(result, tmp_path, mass=setup.mass)
     model = osim.Model(str(tmp_path / "wholebody_calibrated.osim"))
     model.initSystem()
     assert model.getBodySet().getSize() == 21
     total = sum(model.getBodySet().get(i).getMass() for i in range(21))
     assert total == pytest.approx(setup.mass, rel=1e-9)
+    # the meshes travel with it, so it renders from the output folder alone
+    calibrated = load_model(tmp_path / "wholebody_calibrated.osim")
+    found = find_model_meshes(calibrated, warn=False)
+    assert len(found) == 21 and all(path is not None and path.parent == tmp_path / "Geometry" for path in found.values())
+    for name, path in found.items():
+        assert path.read_bytes() == (MODELS / "osim" / "Geometry" / name).read_bytes()
+
+
+def test_outputs_written_beside_the_generic_model_keep_its_meshes(tmp_path):
+    """Writing a calibration into the generic model's own folder: its Geometry is left as it is."""
+    shutil.copytree(MODELS / "osim" / "Geometry", tmp_path / "Geometry")
+    shutil.copy(MODELS / "osim" / "wholebody.osim", tmp_path / "wholebody.osim")
+    before = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "Geometry").iterdir()}
+    setup = default_setup()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        result = calibrate(tmp_path / "wholebody.osim", list(setup.trial_files[:1]), height=setup.height, rotate="zup",
+                           options=CalibrationOptions(frames=10, max_iterations=1, polish_frames=0))
+    written = write_calibration(result, tmp_path)
+    assert not [p for p in written if p.parent.name == "Geometry"]
+    assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "Geometry").iterdir()} == before
 
 
 def test_throws_calibrated_one_by_one_give_repeatable_lengths():
