@@ -11,6 +11,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from ..atomic import atomic_write
 from ..errors import OsimcalError, OsimcalWarning
 from ..model.parse import component_path, model_element
 from ..model.xmlutil import text_of
@@ -106,8 +107,6 @@ def copy_model_meshes(model, out_dir, search_paths=()) -> list[Path]:
     """Copy the mesh files of `model` that can be found into `out_dir`/Geometry under their
     ``mesh_file`` names, so that a model written into `out_dir` renders in OpenSim without a
     geometry path. Meshes that are not found are left to OpenSim's own search; returns the copies."""
-    from ..atomic import atomic_write
-
     geometry = Path(out_dir) / "Geometry"
     copies = []
     for name, source in find_model_meshes(model, search_paths, warn=False).items():
