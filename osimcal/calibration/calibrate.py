@@ -132,6 +132,9 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     tracked = [i for i, n in enumerate(names) if n in in_data and (weights is None or weights.get(n, 0) > 0)]
     if not tracked:
         raise ConfigError("no model marker appears in the trials")
+    absent = [n for n in names if n not in in_data]
+    if absent:
+        notes.append(f"model markers with no data in any trial, not used: {', '.join(absent)}")
     params = build_parameters(model, tracked, uncertain=options.uncertain, follow_parent=options.follow_parent,
                               symmetric=options.symmetric, tied=options.tied, per_axis=options.per_axis)
     if params.n == 0:

@@ -120,7 +120,7 @@ def test_real_sidestep_c3d(shared, model_file, bound, acromion_bound):
         warnings.simplefilter("ignore", OsimcalWarning)
         result = calibrate(model, {"sidestep": trial}, height=1.78, mass=80.0)
     ik = result.ik["sidestep"]
-    per_marker = dict(zip(result.generic.marker_names, np.nanmean(ik.errors[~ik.failed], axis=0)))
+    per_marker = dict(zip(ik.marker_names, np.nanmean(ik.errors[~ik.failed], axis=0)))
     mean = float(np.nanmean(ik.errors[~ik.failed]))
     assert mean < bound, f"{1000 * mean:.2f} mm"
     assert max(per_marker["RSHO"], per_marker["LSHO"]) < acromion_bound, {k: per_marker[k] for k in ("RSHO", "LSHO")}
@@ -152,3 +152,14 @@ def test_ties_beside_the_model_are_applied_and_checked(tmp_path):
     (tmp_path / "wb_tied.json").write_text('["collarbone"]')
     with pytest.raises(ConfigError, match="wb_tied.json.*collarbone"):
         calibrate(model, [setup.trial_files[0]], height=setup.height, rotate="zup", options=quick)
+
+
+def test_model_markers_without_data_are_named():
+    """A model marker that no trial has is left out of the calibration, and the warning names it."""
+    setup = default_setup()
+    trial = read_markers(setup.trial_files[0], rotate="zup")
+    trial = trial.select([n for n in trial.names if n not in ("RTOE", "LFHD")])
+    quick = CalibrationOptions(frames=10, max_iterations=1, polish_frames=0)
+    with pytest.warns(OsimcalWarning, match="no data in any trial, not used: LFHD, RTOE|no data in any trial, not used: RTOE, LFHD"):
+        result = calibrate(setup.model_file, {"throw": trial}, height=setup.height, options=quick)
+    assert len(result.ik["throw"].marker_names) == 38 and "RTOE" not in result.ik["throw"].marker_names
