@@ -3,13 +3,14 @@
 Start from the uniformly scaled model and an IK of a subset of frames (random, even, or the
 most diverse marker clouds); then repeat
   (1) with the joint coordinates of those frames fixed, optimise the segment factors and the
-      uncertain markers' local positions (`stage1`; from the second iteration on, the frames'
-      poses are refined together with the geometry, `joint`);
+      uncertain markers' local positions (`stage1`);
   (2) redo the IK of those frames with the new geometry (warm-started);
 until their mean marker distance changes by less than `tolerance` (5 %) between iterations.
 Then every frame of every trial is solved loosely with the calibrated geometry, a last geometric
-stage runs over evenly spread frames (`polish_frames`, poses refined with it), and the final IK of
-every frame starts from those poses.
+stage runs over evenly spread frames (`polish_frames`) with their poses refined together with the
+geometry (`joint`), and the final IK of every frame starts from those poses. (Refining the poses
+inside the loop as well gave the same calibration in more time, 29 s instead of 21 s for the
+default job: the loop only has to come close.)
 Afterwards the last geometric stage is repeated on bootstrap resamples (trials, and blocks of
 frames within them), at the converged coordinates, to give every factor, length and offset a
 spread and a 95 % interval.
@@ -56,8 +57,8 @@ class CalibrationOptions:
     static_frames: int = 5  # frames taken from the static trial
     static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
     tied: tuple = ()  # body names forced to follow their parent
-    joint: bool = True  # stage 1 refines its frames' poses too (see osimcal.calibration.joint)
-    polish_frames: int = 60  # after convergence, one last stage on this many evenly spaced frames (0: none)
+    joint: bool = True  # the polish and the bootstrap refine their frames' poses too (osimcal.calibration.joint)
+    polish_frames: int = 60  # after convergence, one last stage on this many evenly spaced frames (0: the paper's loop alone)
     per_axis: bool = False  # one factor per body axis (x, y, z) instead of one per segment
 
 
@@ -216,12 +217,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     lower = np.array([model.coordinates[i].range[0] if model.coordinates[i].clamped else -np.inf for i in ind])
     upper = np.array([model.coordinates[i].range[1] if model.coordinates[i].clamped else np.inf for i in ind])
     for g in range(1, options.max_iterations + 1):
-        problem = stage_problem(chosen, q_sub)
-        if options.joint and g > 1:
-            # (the first stage starts far away, where the fixed-pose stage is better behaved)
-            theta, q_sub, _ = solve_joint(problem, theta, model, q_sub, free=free, lower=lower, upper=upper)
-        else:
-            theta, _ = solve_stage1(problem, theta)
+        theta, _ = solve_stage1(stage_problem(chosen, q_sub), theta)
         k, d = geometry_of(theta)
         current = scaled_model(model, k, d)
         q_sub, new_error = subset_ik(current, chosen, q_sub)

@@ -55,7 +55,7 @@ _OPTION_FIELDS = [
     ("static_frames", "static_frames", int, "Frames of the static trial used in each geometric stage."),
     ("static_use", "static_use", str, "Frames of the geometric stage from: static | dynamic | both."),
     ("tied_bodies", "tied", "names", "Bodies forced to follow their parent's factor (besides those in <model>_tied.json)."),
-    ("polish_frames", "polish_frames", int, "After convergence, one last geometric stage on this many evenly spaced frames (0: none)."),
+    ("polish_frames", "polish_frames", int, "After convergence, one last geometric stage, poses refined with it, on this many evenly spaced frames (0: none, the paper's loop alone)."),
     ("per_axis", "per_axis", "bool", "One factor per body axis (x, y, z, OpenSim's non-uniform scaling) instead of one per segment."),
 ]
 

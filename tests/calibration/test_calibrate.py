@@ -56,7 +56,7 @@ def test_synthetic_subject_recovered(gait):
     assert np.sqrt(np.mean(errors**2)) < 0.002, dict(zip(truth, np.round(1000 * errors, 2)))
     rms, count = _determined_marker_error(result, subject)
     assert count > 80 and rms < 0.005
-    assert result.converged and len(result.history) <= 6
+    assert result.converged and len(result.history) <= 8  # iteration 0, at most 6 of the paper's loop (5 % rule), the polish
     # it really moved: the uncalibrated lengths are off by centimetres
     generic = np.array([result.generic_lengths[n] - truth[n] for n in truth])
     assert np.sqrt(np.mean(generic**2)) > 0.01
