@@ -38,9 +38,9 @@ def test_default_job_from_the_readme(tmp_path, monkeypatch, capsys):
     truth = truth_lengths(model)
     errors = np.array([summary["segment_lengths_m"][k] - v for k, v in truth.items()])
     assert len(errors) == 20 and np.abs(errors).max() < 0.002, dict(zip(truth, np.round(1000 * errors, 2)))
-    # (measured: at most 0.9 mm off, the left forearm.) Every length has a bootstrap interval, and they are honest:
-    # throws drawn with replacement, blocks of frames within each; 19 of the 20 cover the truth as
-    # measured (the left forearm's ends 0.5 mm short), and the test allows two misses
+    # (measured: at most 0.9 mm off, the left forearm.) Every length has a bootstrap interval,
+    # and they are honest: throws drawn with replacement, blocks of frames within each; 19 of the
+    # 20 cover the truth as measured (the left forearm's ends 0.5 mm short); the test allows two misses
     uncertainty = summary["uncertainty"]
     assert set(uncertainty["lengths_m"]) == set(summary["segment_lengths_m"])
     assert uncertainty["trials_resampled"] and all(b > 5 for b in uncertainty["block_frames"].values())
