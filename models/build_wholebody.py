@@ -581,9 +581,9 @@ def mirrored_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 # =================================================================================================
 # 7. The numeric model (both sides) and its XML
 # =================================================================================================
-def model_data(sternoclavicular_dof: bool = False) -> dict:
-    """Bodies, joints and markers of the whole model, both sides, in numbers (body frames); with
-    `sternoclavicular_dof`, the girdles move on SC_COORDINATES instead of being welded."""
+def model_data(joint_table: dict = JOINTS) -> dict:
+    """Bodies, joints and markers of the whole model, both sides, in numbers (body frames), with
+    the joints of `joint_table` (JOINTS, or a variant of it)."""
     P, A = standing_skeleton()
     inertia = inertial_properties(P)
     origins, bodies, joints, markers = {}, [], {}, []
@@ -602,9 +602,7 @@ def model_data(sternoclavicular_dof: bool = False) -> dict:
                            mesh=mirrored_mesh(mesh) if left else mesh))
         if parent is None:
             continue
-        jname, coords = JOINTS[name_r]
-        if sternoclavicular_dof and name_r == "scapula_r":
-            coords = SC_COORDINATES
+        jname, coords = joint_table[name_r]
         spec = []
         for cname, axis, (lo, hi) in coords:
             a = A[axis] if isinstance(axis, str) else _v(axis)
@@ -897,7 +895,7 @@ def main(argv=None) -> int:
     write_xml(whole, args.out / WHOLE)
     if not args.assemble_only:
         write_calibration_files(data, args.out / WHOLE)
-        variant = model_data(sternoclavicular_dof=True)
+        variant = model_data({**JOINTS, "scapula_r": ("sternoclavicular_r", SC_COORDINATES)})
         write_xml(sternoclavicular_variant(variant), args.out / SC_VARIANT)
         write_calibration_files(variant, args.out / SC_VARIANT)
     print(f"{args.out / WHOLE}: {_counts(whole)}; ground (sole) at y = {num(round(data['floor'][1], 4))} m, "
