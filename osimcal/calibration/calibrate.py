@@ -264,6 +264,10 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
 
     final_problem = stage_problem(chosen, q_sub)
     labels = [f"factor:{n}" for n in params.factor_names()] + [f"offset:{n}" for n in params.displacement_names()]
+    stopped = parameters_at_bounds(theta, labels, params.n_factors, options.factor_bounds, options.max_displacement)
+    if stopped:
+        notes.append("calibrated parameters stopped at their bounds (the markers pull further: check the "
+                     "marker placement, the model, or the bounds): " + ", ".join(stopped))
     weak = undetermined(final_problem, theta, labels)
     if weak:
         notes.append("not determined by the motion (near-singular directions of the geometric stage): " + ", ".join(weak))
@@ -275,6 +279,17 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     frames_used = [(trial_names[t], int(f), float(trials[trial_names[t]].times[f])) for t, f in chosen]
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used,
                              segment_lengths(model, k), segment_lengths(model, k_base), uncertainty, weak, notes, converged)
+
+
+def parameters_at_bounds(theta, labels, n_factors: int, factor_bounds, max_displacement: float, tolerance: float = 1e-6) -> list[str]:
+    """Labels of the parameters of `theta` (factors first, then displacements in m) that lie on a
+    bound, each with its value: 'factor:humerus_r.x = 1.2000', 'offset:LFHD.z = -50.0 mm'."""
+    out = []
+    for i, (label, value) in enumerate(zip(labels, theta)):
+        lo, hi = factor_bounds if i < n_factors else (-max_displacement, max_displacement)
+        if value <= lo + tolerance or value >= hi - tolerance:
+            out.append(f"{label} = {value:.4f}" if i < n_factors else f"{label} = {1000 * value:+.1f} mm")
+    return out
 
 
 def _targets_all(trial, names) -> np.ndarray:

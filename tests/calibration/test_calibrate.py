@@ -187,3 +187,12 @@ def test_per_axis_factors_write_a_model_opensim_agrees_with(osim, gait, tmp_path
     for row in range(2):
         oracle.pose(dict(zip(gait.coordinate_names, q[row])))
         np.testing.assert_allclose(oracle.marker_positions(gait.marker_names), ours[row], atol=1e-9)
+
+
+def test_parameters_at_bounds_are_named():
+    from osimcal.calibration.calibrate import parameters_at_bounds
+
+    labels = ["factor:femur_r", "factor:tibia_r", "offset:RKNE.x", "offset:RKNE.z"]
+    theta = np.array([1.2, 1.05, -0.05, 0.049])
+    assert parameters_at_bounds(theta, labels, 2, (0.8, 1.2), 0.05) == ["factor:femur_r = 1.2000", "offset:RKNE.x = -50.0 mm"]
+    assert parameters_at_bounds(np.array([1.0, 0.8, 0.0, 0.0]), labels, 2, (0.8, 1.2), 0.05) == ["factor:tibia_r = 0.8000"]
