@@ -163,3 +163,49 @@ def test_model_markers_without_data_are_named():
     with pytest.warns(OsimcalWarning, match="no data in any trial, not used: LFHD, RTOE|no data in any trial, not used: RTOE, LFHD"):
         result = calibrate(setup.model_file, {"throw": trial}, height=setup.height, options=quick)
     assert len(result.ik["throw"].marker_names) == 38 and "RTOE" not in result.ik["throw"].marker_names
+
+
+def test_per_axis_factors_recover_a_per_axis_subject():
+    """A subject whose long bones are longer but slimmer (or shorter but wider) than the model:
+    per-axis factors recover the thighs' and shanks' axes, and fit the markers better than one
+    factor per segment can. Measured: factors within 0.011, mean marker distance 1.4 mm against
+    2.5 mm. (Axes the markers barely see, such as the humerus's x, run to the bounds, and the
+    calibration says so.)"""
+    from tests.calibration.synthetic import motion
+    from osimcal.calibration.geometry import scaled_model, segment_lengths
+    from osimcal.mocap import MarkerTrajectories
+
+    path = MODELS / "osim" / "wholebody.osim"
+    model, axes = load_model(path), free_axes(path)
+    names = model.body_names
+    rng = np.random.default_rng(5)
+    k = np.repeat(rng.uniform(0.94, 1.06, len(names))[:, None], 3, axis=1)
+    shapes = {"femur": (0.95, 1.06, 0.95), "tibia": (1.06, 0.95, 1.06), "humerus": (0.94, 1.05, 0.94)}
+    for side in "rl":
+        for body, shape in shapes.items():
+            k[names.index(f"{body}_{side}")] = shape
+        for body, partner in (("talus", f"tibia_{side}"), ("ulna", f"humerus_{side}"), ("scapula", "thorax")):
+            k[names.index(f"{body}_{side}")] = k[names.index(partner)]
+    d = np.zeros((len(model.markers), 3))
+    for i, m in enumerate(model.markers):
+        for a in axes.get(m.name, ()):
+            d[i, "xyz".index(a)] = rng.uniform(-0.02, 0.02)
+    q = motion(model, 300, 100.0, 6, amplitude=0.4)
+    x = scaled_model(model, k, d).marker_positions(q) + rng.normal(0, 0.001, (300, len(model.markers), 3))
+    trial = MarkerTrajectories(np.arange(300) / 100.0, tuple(model.marker_names), x, 100.0, "synthetic", {"units": "m"})
+    truth = segment_lengths(model, k)
+    fits = {}
+    for per_axis in (False, True):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OsimcalWarning)
+            result = calibrate(path, {"t": trial}, options=CalibrationOptions(per_axis=per_axis, seed=5))
+        errors = [result.lengths[n] - v for n, v in truth.items()]
+        assert np.abs(errors).max() < 0.003, (per_axis, np.round(1000 * np.array(errors), 2))
+        fits[per_axis] = float(np.nanmean(result.ik["t"].errors))
+    estimated = np.asarray(result.factors)
+    for side in "rl":
+        for body in ("femur", "tibia"):
+            np.testing.assert_allclose(estimated[names.index(f"{body}_{side}")], shapes[body], atol=0.015)
+    assert fits[True] < 0.7 * fits[False], fits
+    if estimated[names.index("humerus_r"), 0] >= 1.2 - 1e-9:  # measured: it does, and it is said
+        assert any("bounds" in w and "factor:humerus_r+ulna_r.x" in w for w in result.warnings), result.warnings
