@@ -15,7 +15,7 @@ from osimcal.calibration import CalibrationOptions, calibrate, write_calibration
 from osimcal.calibration.default_job import declared_ties, default_setup, free_axes, models_folder, truth_lengths
 from osimcal.cli import main
 from osimcal.errors import ConfigError, OsimcalWarning
-from osimcal.mocap import match_markers, read_markers
+from osimcal.mocap import match_markers, read_markers, read_motion
 from osimcal.mesh import find_model_meshes
 from osimcal.model import load_model
 
@@ -71,6 +71,22 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
     assert len(found) == 21 and all(path is not None and path.parent == tmp_path / "Geometry" for path in found.values())
     for name, path in found.items():
         assert path.read_bytes() == (MODELS / "osim" / "Geometry" / name).read_bytes()
+    # OpenSim's inverse dynamics takes the model and the IK motion as they are. With no ground
+    # reaction forces, the pelvis's vertical residual carries the body weight: over a throw that
+    # starts and ends at rest its mean is m g.
+    tool = osim.InverseDynamicsTool()
+    tool.setModelFileName(str(tmp_path / "wholebody_calibrated.osim"))
+    tool.setCoordinatesFileName(str(tmp_path / "throw1_ik.mot"))
+    tool.setLowpassCutoffFrequency(6.0)
+    tool.setResultsDir(str(tmp_path))
+    tool.setOutputGenForceFileName("id.sto")
+    assert tool.run()
+    moments = read_motion(tmp_path / "id.sto")
+    assert moments.n_rows > 250 and np.isfinite(moments.values).all()
+    kinds = {c.name: "force" if c.motion_type == "translational" else "moment" for c in calibrated.coordinates}
+    assert {f"{name}_{kind}" for name, kind in kinds.items()} == set(moments.columns)
+    weight = np.mean(moments.column("pelvis_ty_force"))
+    assert weight == pytest.approx(setup.mass * 9.80665, rel=0.02), weight  # measured: 736.2 N against 735.5
 
 
 def test_outputs_written_beside_the_generic_model_keep_its_meshes(tmp_path):
