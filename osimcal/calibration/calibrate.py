@@ -31,7 +31,7 @@ from ..ik.solver import marker_errors, solve_batch, solve_from_first
 from .geometry import linear_geometry, scaled_model, segment_lengths
 from .joint import solve_joint
 from .parameters import build_parameters
-from .stage1 import Stage1Problem, solve_stage1, undetermined
+from .stage1 import Stage1Problem, isotropy_rows, solve_stage1, undetermined
 from .subsets import block_bootstrap, choose_frames, correlation_frames
 
 __all__ = ["CalibrationOptions", "CalibrationResult", "calibrate_trials"]
@@ -48,6 +48,7 @@ class CalibrationOptions:
     factor_bounds: tuple = (0.8, 1.2)  # relative to the uniformly scaled model
     max_displacement: float = 0.05  # m, per free marker axis
     regularisation: float = 1e-5  # see osimcal.calibration.stage1
+    isotropy: float = 1e-6  # per-axis factors: the pull of a segment's axes toward their mean (stage1.isotropy_rows)
     tolerance: float = 0.05  # relative change of the mean marker distance
     max_iterations: int = 20
     symmetric: bool = False
@@ -179,7 +180,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     def stage_problem(frames_pairs, q):
         targets = np.stack([measured[t][f] for t, f in frames_pairs])
         return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
-                             options.factor_bounds, options.max_displacement, options.regularisation)
+                             options.factor_bounds, options.max_displacement, options.regularisation, _isotropy(params, options))
 
     def subset_ik(geometry_model, pairs, q_start=None):
         """IK of the chosen frames only (as the paper's loop does): coordinates and distances."""
@@ -281,6 +282,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
                              segment_lengths(model, k), segment_lengths(model, k_base), uncertainty, weak, notes, converged)
 
 
+def _isotropy(params, options):
+    """The stage's isotropy rows for per-axis factors (None with one factor per segment)."""
+    return isotropy_rows(params.n_factors, options.isotropy) if params.per_axis and options.isotropy else None
+
+
 def parameters_at_bounds(theta, labels, n_factors: int, factor_bounds, max_displacement: float, tolerance: float = 1e-6) -> list[str]:
     """Labels of the parameters of `theta` (factors first, then displacements in m) that lie on a
     bound, each with its value: 'factor:humerus_r.x = 1.2000', 'offset:LFHD.z = -50.0 mm'."""
@@ -350,7 +356,7 @@ def _bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, par
         q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
         targets = np.stack([measured[t][f] for t, f in pairs])
         problem = Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
-                                options.factor_bounds, options.max_displacement, options.regularisation)
+                                options.factor_bounds, options.max_displacement, options.regularisation, _isotropy(params, options))
         if options.joint:
             th, _, _ = solve_joint(problem, theta, model, q, free=free, lower=lower, upper=upper)
         else:

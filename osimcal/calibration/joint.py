@@ -39,12 +39,16 @@ def _state(problem, model, theta, u, ind, base):
     r = np.where(present[..., None], x - np.nan_to_num(prob.targets), 0.0) * sw[..., None]
     mu = regularisation_weight(prob, sw)
     cost = float((r**2).sum() + (mu * theta[P:]) @ (mu * theta[P:]))
+    if prob.isotropy is not None:
+        iso = prob.isotropy @ theta[:P]
+        cost += float((sw**2).sum() * iso @ iso)
     return prob, q, k, d, r, present, sw, mu, cost
 
 
-def _normal_equations(model, prob, theta, k, d, q, r, present, sw, cols, moved_by):
-    """Gauss-Newton blocks of the joint problem without the regulariser: H_tt (n_t, n_t),
-    g_t (n_t,), and per frame H_qq (F, n_q, n_q), H_qt (F, n_q, n_t), g_q (F, n_q). Each
+def _normal_equations(model, prob, theta, k, d, q, r, present, sw, mu, cols, moved_by):
+    """Gauss-Newton blocks of the joint problem (half the cost's gradient and Hessian): H_tt
+    (n_t, n_t), g_t (n_t,), and per frame H_qq (F, n_q, n_q), H_qt (F, n_q, n_t), g_q (F, n_q),
+    with the displacements' regulariser and the per-axis factors' isotropy rows. Each
     displacement column touches one marker, so its blocks are formed from that marker's rows only."""
     J_k, C = marker_parameter_parts(theta, prob, present, sw)  # (F, M, 3, P), (F, D, 3)
     F, M, _, P = J_k.shape
@@ -62,6 +66,13 @@ def _normal_equations(model, prob, theta, k, d, q, r, present, sw, cols, moved_b
     H_qd = np.swapaxes((C[:, :, None, :] @ J_q[:, moved_by])[:, :, 0], 1, 2)  # (F, n_q, D)
     H_qt = np.concatenate([J_qT @ J_k2, H_qd], axis=2)
     g_q = (J_qT @ r.reshape(F, -1, 1))[..., 0]
+    D = C.shape[1]
+    H_tt[P:, P:] += mu**2 * np.eye(D)
+    g_t[P:] += mu**2 * theta[P:]
+    if prob.isotropy is not None:  # the per-axis factors' pull toward each segment's mean
+        G = (sw**2).sum() * prob.isotropy.T @ prob.isotropy
+        H_tt[:P, :P] += G
+        g_t[:P] += G @ theta[:P]
     return H_tt, g_t, H_qq, H_qt, g_q
 
 
@@ -96,9 +107,7 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
     moved_by = problem.displacements[:, 0].astype(int)  # the marker each displacement moves
     iteration = 0
     for iteration in range(1, max_iterations + 1):
-        H_tt, g_t, H_qq, H_qt, g_q = _normal_equations(model, prob, theta, k, d, q, r, present, sw, cols, moved_by)
-        H_tt[P:, P:] += mu**2 * np.eye(D)
-        g_t[P:] += mu**2 * theta[P:]
+        H_tt, g_t, H_qq, H_qt, g_q = _normal_equations(model, prob, theta, k, d, q, r, present, sw, mu, cols, moved_by)
         rhs = np.concatenate([H_qt, g_q[..., None]], axis=2)
         diag_qq = np.einsum("fii->fi", H_qq)
         while True:

@@ -57,6 +57,7 @@ _OPTION_FIELDS = [
     ("tied_bodies", "tied", "names", "Bodies forced to follow their parent's factor (besides those in <model>_tied.json)."),
     ("polish_frames", "polish_frames", int, "After convergence, one last geometric stage, poses refined with it, on this many evenly spaced frames (0: none, the paper's loop alone)."),
     ("per_axis", "per_axis", "bool", "One factor per body axis (x, y, z, OpenSim's non-uniform scaling) instead of one per segment."),
+    ("isotropy", "isotropy", float, "With per_axis: weight pulling each segment's axis factors toward their mean (0: none)."),
 ]
 
 

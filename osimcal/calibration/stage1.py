@@ -23,7 +23,8 @@ import numpy as np
 
 from .geometry import LinearGeometry
 
-__all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_jacobian", "marker_parameter_parts", "regularisation_weight", "bounded_step"]
+__all__ = ["Stage1Problem", "solve_stage1", "undetermined", "marker_parameter_jacobian", "marker_parameter_parts", "regularisation_weight",
+           "isotropy_rows", "bounded_step"]
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,9 @@ class Stage1Problem:
     """geometry : LinearGeometry of the frames; targets (F, M, 3) with NaN where missing;
     weights (M,) marker weights (0 for untracked); k_base (B,) factors the parameters multiply;
     T (3B, P) tie matrix (row 3b + a: body b's factor on axis a); displacements (D, 2); bounds
-    of kappa and d; regularisation mu."""
+    of kappa and d; regularisation mu; isotropy: for per-axis factors, the (P, P) rows that add
+    sqrt(nu * sum of weights) times each segment's factors' differences from their mean to the
+    residuals, per unit sqrt(sum of weights) (`isotropy_rows`), or None."""
 
     geometry: LinearGeometry
     targets: np.ndarray
@@ -42,6 +45,7 @@ class Stage1Problem:
     kappa_bounds: tuple
     max_displacement: float
     regularisation: float
+    isotropy: np.ndarray | None = None
 
     @property
     def n_factors(self) -> int:
@@ -76,7 +80,19 @@ def _residuals(theta, problem: Stage1Problem, present, sw):
     x = problem.geometry.positions(k, d)
     diff = np.where(present[..., None], x - np.nan_to_num(problem.targets), 0.0)
     r = (diff * sw[..., None]).ravel()
-    return np.concatenate([r, regularisation_weight(problem, sw) * theta[P:]])
+    parts = [r, regularisation_weight(problem, sw) * theta[P:]]
+    if problem.isotropy is not None:
+        parts.append(np.sqrt((sw**2).sum()) * (problem.isotropy @ theta[:P]))
+    return np.concatenate(parts)
+
+
+def isotropy_rows(n_factors: int, nu: float) -> np.ndarray:
+    """sqrt(nu) G (P, P) for per-axis factors (P = 3 per segment, axes consecutive), where G's
+    block I - 1/3 maps a segment's factors to their differences from its mean (G^T G = G). With
+    nu = 1e-6, factors 10 % apart on one segment cost what a 0.08 mm error on every marker-frame
+    costs: enough to keep the axes the markers barely see near their segment's other axes (without
+    it they ran to the bounds), too little to move the ones they see."""
+    return np.sqrt(nu) * np.kron(np.eye(n_factors // 3), np.eye(3) - np.full((3, 3), 1.0 / 3.0))
 
 
 def marker_parameter_parts(theta, problem: Stage1Problem, present, sw):
@@ -124,7 +140,10 @@ def _jacobian(theta, problem: Stage1Problem, present, sw):
     P, D = problem.n_factors, len(problem.displacements)
     reg = np.zeros((D, P + D))
     reg[np.arange(D), P + np.arange(D)] = regularisation_weight(problem, sw)
-    return np.vstack([J.reshape(-1, P + D), reg])
+    rows = [J.reshape(-1, P + D), reg]
+    if problem.isotropy is not None:
+        rows.append(np.hstack([np.sqrt((sw**2).sum()) * problem.isotropy, np.zeros((P, D))]))
+    return np.vstack(rows)
 
 
 def bounded_step(S, b, theta, lo, hi, rounds: int | None = None):
@@ -201,8 +220,8 @@ def undetermined(problem: Stage1Problem, theta, names, threshold: float = 1e-6) 
     regularisation): the motion does not determine them. Columns are scaled by their bound
     ranges so factors and displacements compare."""
     present, sw = _mask(problem)
-    J = _jacobian(theta, problem, present, sw)[: -len(problem.displacements) or None]
     P = problem.n_factors
+    J = marker_parameter_jacobian(theta, problem, present, sw).reshape(-1, P + len(problem.displacements))
     scale = np.r_[np.full(P, problem.kappa_bounds[1] - problem.kappa_bounds[0]),
                   np.full(len(problem.displacements), 2 * problem.max_displacement)]
     Js = J * scale

@@ -8,7 +8,7 @@ import pytest
 
 from osimcal.calibration.geometry import linear_geometry, scaled_model, segment_lengths
 from osimcal.calibration.parameters import build_parameters, mirror_name
-from osimcal.calibration.stage1 import Stage1Problem, _jacobian, _mask, _residuals
+from osimcal.calibration.stage1 import Stage1Problem, _jacobian, _mask, _residuals, isotropy_rows
 from osimcal.model import load_model
 from tests.builders import random_poses
 
@@ -40,8 +40,9 @@ def test_linear_geometry_reproduces_scaled_kinematics(shared, case, name, marker
 
 
 def _problem(model, q, targets, params):
+    isotropy = isotropy_rows(params.n_factors, 1e-3) if params.per_axis else None  # strong, so its rows show in the check
     return Stage1Problem(linear_geometry(model, q), targets, np.ones(len(model.markers)), np.full(len(model.bodies), 1.05),
-                         params.tie_matrix(), params.displacements, (0.8, 1.2), 0.05, 1e-3)
+                         params.tie_matrix(), params.displacements, (0.8, 1.2), 0.05, 1e-3, isotropy)
 
 
 @pytest.mark.parametrize("per_axis", [False, True])

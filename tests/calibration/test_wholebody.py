@@ -183,10 +183,11 @@ def test_model_markers_without_data_are_named():
 
 def test_per_axis_factors_recover_a_per_axis_subject():
     """A subject whose long bones are longer but slimmer (or shorter but wider) than the model:
-    per-axis factors recover the thighs' and shanks' axes, and fit the markers better than one
-    factor per segment can. Measured: factors within 0.011, mean marker distance 1.4 mm against
-    2.5 mm. (Axes the markers barely see, such as the humerus's x, run to the bounds, and the
-    calibration says so.)"""
+    per-axis factors recover the axes the markers see (the thighs' length and width, every axis
+    of the shanks), and fit the markers better than one factor per segment can. Measured: within
+    0.002; mean marker distance 1.39 mm against 2.49 mm. The axes the markers barely see (the
+    thigh's and upper arm's depth, x) stay near their segment's other axes (the isotropy prior)
+    instead of running to the bounds, as they did without it."""
     from tests.calibration.synthetic import motion
     from osimcal.calibration.geometry import scaled_model, segment_lengths
     from osimcal.mocap import MarkerTrajectories
@@ -220,8 +221,8 @@ def test_per_axis_factors_recover_a_per_axis_subject():
         fits[per_axis] = float(np.nanmean(result.ik["t"].errors))
     estimated = np.asarray(result.factors)
     for side in "rl":
-        for body in ("femur", "tibia"):
-            np.testing.assert_allclose(estimated[names.index(f"{body}_{side}")], shapes[body], atol=0.015)
+        np.testing.assert_allclose(estimated[names.index(f"tibia_{side}")], shapes["tibia"], atol=0.01)
+        np.testing.assert_allclose(estimated[names.index(f"femur_{side}"), 1:], shapes["femur"][1:], atol=0.01)
     assert fits[True] < 0.7 * fits[False], fits
-    if estimated[names.index("humerus_r"), 0] >= 1.2 - 1e-9:  # measured: it does, and it is said
-        assert any("bounds" in w and "factor:humerus_r+ulna_r.x" in w for w in result.warnings), result.warnings
+    assert not [w for w in result.warnings if "bounds" in w], result.warnings
+    assert np.abs(estimated - 1.0).max() < 0.15
