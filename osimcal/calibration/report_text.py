@@ -23,8 +23,9 @@ def format_result(result, truth_lengths: dict | None = None) -> str:
     for i, b in enumerate(result.generic.bodies):
         value = np.atleast_1d(result.factors[i])
         lines.append(f"  {b.name:<20} " + " ".join(f"{v:.4f}" for v in value))
-    lines.append("segment lengths (joint centre to joint centre):")
     intervals = result.uncertainty.get("lengths_m", {})
+    lines.append("segment lengths (joint centre to joint centre)"
+                 + (":" if intervals else "; for 95 % intervals, run with --bootstrap 20 (setup files: <bootstrap>):"))
     for name, value in result.lengths.items():
         text = f"  {name:<34} {1000 * value:8.1f} mm (generic {1000 * result.generic_lengths[name]:.1f})"
         if name in intervals:

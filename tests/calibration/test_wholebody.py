@@ -27,7 +27,7 @@ def test_default_job_from_the_readme(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["-q", "calibrate"]) == 0
     out = capsys.readouterr().out
-    assert "truth" in out and "segment lengths" in out
+    assert "truth" in out and "segment lengths" in out and "95% [" in out and "--bootstrap 20" not in out
     folder = tmp_path / "osimcal_output" / "sample_calibration"
     names = sorted(p.name for p in folder.iterdir())
     assert "wholebody_calibrated.osim" in names and "calibration.json" in names and "setup_calibrate.xml" in names
@@ -179,6 +179,10 @@ def test_model_markers_without_data_are_named():
     with pytest.warns(OsimcalWarning, match="no data in any trial, not used: LFHD, RTOE|no data in any trial, not used: RTOE, LFHD"):
         result = calibrate(setup.model_file, {"throw": trial}, height=setup.height, options=quick)
     assert len(result.ik["throw"].marker_names) == 38 and "RTOE" not in result.ik["throw"].marker_names
+    # without a bootstrap the printed lengths say how to get their intervals
+    from osimcal.calibration.report_text import format_result
+
+    assert "--bootstrap 20" in format_result(result) and "95% [" not in format_result(result)
 
 
 def test_per_axis_factors_recover_a_per_axis_subject():
