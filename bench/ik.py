@@ -2,7 +2,9 @@
 
 gait2392 walk1 with OpenSim's scaled model and subject01_Setup_IK.xml (and arm26, leg39): both
 tools solve the same trial; prints frames/s, the ratio, the mean marker RMS of each, and how
-our cost per frame changes when the trial is tiled 1x, 3x and 10x.
+our cost per frame changes when the trial is tiled 1x, 3x and 10x. Then the shipped whole-body
+model, calibrated by osimcal on the seed lab's SideStep .c3d (not timed), and both tools' IK of
+that trial (40 markers, weight 1, OpenSim's default accuracy).
 Run: python bench/ik.py
 """
 
@@ -14,7 +16,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from _common import best_of, quiet_opensim, report, require_data, silenced_stdout
+from _common import REPO, best_of, quiet_opensim, report, require_data, silenced_stdout
 
 from osimcal.errors import OsimcalWarning
 from osimcal.ik import inverse_kinematics, read_ik_setup
@@ -68,6 +70,55 @@ def main() -> None:
                 print(f"  tiled {tiles:2d}x: {pos.shape[0]:5d} frames, {1e3 * t / pos.shape[0]:.3f} ms/frame "
                       f"({pos.shape[0] / t:.0f} frames/s; OpenSim ~{theirs_t / n * 1e3:.2f} ms/frame)")
             print(f"  cost per frame 10x / 1x: {per_frame[-1] / per_frame[0]:.2f}")
+
+    wholebody_sidestep(osim)
+
+
+def wholebody_sidestep(osim) -> None:
+    from osimcal.calibration import calibrate, write_calibration
+    from osimcal.mocap import write_trc
+
+    trial = read_markers(require_data("c3d", "ChgtDirection04.c3d"), rotate="zup")
+    generic = REPO / "models" / "osim" / "wholebody.osim"
+    calibrated = calibrate(generic, {"sidestep": trial}, height=1.78, mass=80.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        write_calibration(calibrated, folder, mass=80.0)
+        model_path = folder / "wholebody_calibrated.osim"
+        model = load_model(model_path)
+        names = [n for n in model.marker_names if n in trial.names]
+        trc = folder / "sidestep.trc"
+        write_trc(trc, trial.select(names))
+
+        def opensim_run():
+            tool = osim.InverseKinematicsTool()
+            tool.set_model_file(str(model_path))
+            tool.set_marker_file(str(trc))
+            tool.set_output_motion_file(str(folder / "os.mot"))
+            tool.set_results_directory(str(folder))
+            tool.setStartTime(float(trial.times[0]))
+            tool.setEndTime(float(trial.times[-1]))
+            tasks = tool.getIKTaskSet()
+            for name in names:
+                task = osim.IKMarkerTask()
+                task.setName(name)
+                task.setWeight(1.0)
+                task.setApply(True)
+                tasks.cloneAndAppend(task)
+            tool.run()
+            return read_motion(folder / "os.mot")
+
+        ours_t, result = best_of(lambda: inverse_kinematics(model, trial, {n: 1.0 for n in names}))
+        with silenced_stdout():
+            theirs_t, table = best_of(opensim_run)
+        n = len(result.times)
+        from osimcal.kinematics.motion import coordinates_from_motion
+
+        q = coordinates_from_motion(model, table)  # OpenSim's angles through our FK, which equals OpenSim's
+        theirs = model.marker_positions(q)[:, [model.marker_index(m) for m in names]] - trial.select(names).positions
+        print(f"\nwhole-body model on SideStep: {n} frames, {len(names)} markers, {len(model.coordinates)} coordinates; mean marker "
+              f"distance: osimcal {1000 * np.nanmean(result.errors):.2f} mm, OpenSim {1000 * np.nanmean(np.linalg.norm(theirs, axis=2)):.2f} mm")
+        report("IK (whole tool run)", n, ours_t, theirs_t)
 
 
 if __name__ == "__main__":
