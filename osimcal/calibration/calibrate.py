@@ -178,9 +178,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     chosen = np.concatenate(chosen)
 
     def stage_problem(frames_pairs, q):
-        targets = np.stack([measured[t][f] for t, f in frames_pairs])
-        return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
-                             options.factor_bounds, options.max_displacement, options.regularisation, _isotropy(params, options))
+        return _stage_problem(model, q, np.stack([measured[t][f] for t, f in frames_pairs]), w, k_base, params, options)
 
     def subset_ik(geometry_model, pairs, q_start=None):
         """IK of the chosen frames only (as the paper's loop does): coordinates and distances."""
@@ -256,11 +254,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             initial[trial_names[t]][f] = q_polish[row]
     say(f"IK of every frame of {len(trials)} trial(s) with the calibrated geometry")
     ik = _run_ik(current, trials, weights, initial=initial, tolerance=1e-6)
+    final_error = _mean_error(ik.values())  # (raises when every frame failed)
     if initial is not None:
-        history.append({"iteration": "polish", "mean_error_m": _mean_error(ik.values()), "criterion": None,
+        history.append({"iteration": "polish", "mean_error_m": final_error, "criterion": None,
                         "factors": k.tolist(), "frames": int(pairs.shape[0])})
-        say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * history[-1]['mean_error_m']:.2f} mm")
-    _mean_error(ik.values())  # every frame failed: say so
+        say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * final_error:.2f} mm")
     q_sub = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in chosen])
 
     final_problem = stage_problem(chosen, q_sub)
@@ -282,9 +280,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
                              segment_lengths(model, k), segment_lengths(model, k_base), uncertainty, weak, notes, converged)
 
 
-def _isotropy(params, options):
-    """The stage's isotropy rows for per-axis factors (None with one factor per segment)."""
-    return isotropy_rows(params.n_factors, options.isotropy) if params.per_axis and options.isotropy else None
+def _stage_problem(model, q, targets, w, k_base, params, options) -> Stage1Problem:
+    """The geometric stage of frames at poses q (F, n) with their targets (F, M, 3)."""
+    isotropy = isotropy_rows(params.n_factors, options.isotropy) if params.per_axis and options.isotropy else None
+    return Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
+                         options.factor_bounds, options.max_displacement, options.regularisation, isotropy)
 
 
 def parameters_at_bounds(theta, labels, n_factors: int, factor_bounds, max_displacement: float, tolerance: float = 1e-6) -> list[str]:
@@ -354,9 +354,7 @@ def _bootstrap(model, current, ik, measured, trial_names, fitted, w, k_base, par
             pairs.append(fitted[rows[block_bootstrap(fitted[rows, 1], blocks[t], rng)]])
         pairs = np.concatenate(pairs)
         q = np.concatenate([ik[trial_names[t]].q[[f]] for t, f in pairs])
-        targets = np.stack([measured[t][f] for t, f in pairs])
-        problem = Stage1Problem(linear_geometry(model, q), targets, w, k_base, params.tie_matrix(), params.displacements,
-                                options.factor_bounds, options.max_displacement, options.regularisation, _isotropy(params, options))
+        problem = _stage_problem(model, q, np.stack([measured[t][f] for t, f in pairs]), w, k_base, params, options)
         if options.joint:
             th, _, _ = solve_joint(problem, theta, model, q, free=free, lower=lower, upper=upper)
         else:
