@@ -102,13 +102,6 @@ class LengthRows:
     intervals: dict
     status: dict
 
-    def labels(self) -> list:
-        return [label for label, _ in self.rows]
-
-    def key_of(self, label: str) -> str:
-        """The segment key of a row, else its label (how other tables name it)."""
-        return dict(self.rows).get(label) or label
-
 
 def gather_lengths(results, problems: list) -> LengthRows:
     """The lengths of every calibration of `results`: the paper's named lengths from each
@@ -116,6 +109,7 @@ def gather_lengths(results, problems: list) -> LengthRows:
     from .results import load_quietly
 
     rows, values, generic, uniform, intervals, status = [], {}, {}, {}, {}, {}
+    generic_models = {}  # model file -> the generic model (calibrations of one model read it once)
     for cal in results.calibrations:
         calibrated = cal.calibrated_model(problems)
         summary = cal.summary
@@ -137,7 +131,9 @@ def gather_lengths(results, problems: list) -> LengthRows:
         values[cal.name] = mine
         labels = {key: name for key, name in merged.items()} | {k: k for k in segments if k not in merged}
         model_file = (summary.get("inputs") or {}).get("model_file")
-        original = load_quietly(model_file, problems, f"calibration {cal.name}: the generic model") if model_file and named else None
+        if model_file and named and model_file not in generic_models:
+            generic_models[model_file] = load_quietly(model_file, problems, f"calibration {cal.name}: the generic model")
+        original = generic_models.get(model_file) if named else None
         base = {k: float(v) for k, v in (summary.get("generic_segment_lengths_m") or {}).items()}
         if "uniform_segment_lengths_m" not in summary and summary.get("uniform_factor"):
             base = {k: v / summary["uniform_factor"] for k, v in base.items()}  # older files held the uniform start there

@@ -77,6 +77,7 @@ class Calibration:
     problems: list = field(default_factory=list)
     motions: dict = field(default_factory=dict)  # trial -> its IK motion file (<trial>_ik.mot) when present
     _model: list = field(default_factory=list, repr=False)  # [model or None] once loaded
+    _angles: dict = field(default_factory=dict, repr=False)  # trial -> (times, q) or the error, once read
 
     def calibrated_model(self, problems: list):
         """The calibrated model, loaded once (None when there is none or it cannot be read: the
@@ -84,6 +85,26 @@ class Calibration:
         if not self._model:
             self._model.append(load_quietly(self.model_file, problems, f"calibration {self.name}: the calibrated model"))
         return self._model[0]
+
+    def ik_motion(self, trial: str, problems: list) -> tuple[np.ndarray, np.ndarray]:
+        """(times (N,) s, coordinates (N, C) in the calibrated model's order) of `trial`'s IK motion,
+        read once. Raises what reading it raised (OsimcalError, OSError or ValueError) each time it
+        is asked, and OsimcalError when there is no calibrated model."""
+        if trial not in self._angles:
+            from ..kinematics.motion import coordinates_from_motion
+
+            model = self.calibrated_model(problems)
+            try:
+                if model is None:
+                    raise OsimcalError(f"calibration {self.name}: no calibrated model to read {trial}'s motion with")
+                table = read_motion(self.motions[trial])
+                self._angles[trial] = (np.asarray(table.times), coordinates_from_motion(model, table))
+            except (OsimcalError, OSError, ValueError) as exc:
+                self._angles[trial] = exc
+        found = self._angles[trial]
+        if isinstance(found, Exception):
+            raise found
+        return found
 
     @property
     def health(self) -> dict | None:

@@ -111,17 +111,13 @@ def _measured_trials(folder: Path, problems: list, label: str) -> dict:
     return out
 
 
-def _trial_frames(model, motion_path, measured, pairs):
-    """One trial's view data (see the module docstring), or None when its motion has no frame."""
-    from ..kinematics.motion import coordinates_from_motion
-    from ..mocap import read_motion
-
-    table = read_motion(motion_path)
-    if table.n_rows == 0:
+def _trial_frames(model, all_times, all_q, measured, pairs):
+    """One trial's view data (see the module docstring) from its motion (times (N,) s, coordinates
+    (N, C)), or None when the motion has no frame."""
+    if len(all_times) == 0:
         return None
-    rows = np.unique(np.linspace(0, table.n_rows - 1, min(MAX_FRAMES, table.n_rows)).round().astype(int))
-    q = coordinates_from_motion(model, table)[rows]
-    times = np.asarray(table.times)[rows]
+    rows = np.unique(np.linspace(0, len(all_times) - 1, min(MAX_FRAMES, len(all_times))).round().astype(int))
+    q, times = all_q[rows], all_times[rows]
     X = model.body_transforms(q)  # (N, B, 4, 4)
     centres = np.stack([X[:, j.child] @ np.asarray(j.X_B_M)[:, 3] for j in model.joints], axis=1)[..., :3]  # (N, J, 3)
     skeleton = np.stack([centres[:, [a for a, _ in pairs]], centres[:, [b for _, b in pairs]]], axis=2)  # (N, S, 2, 3)
@@ -150,9 +146,9 @@ def scene_data(results, problems: list) -> dict | None:
         measured = _measured_trials(cal.folder, problems, label)
         pairs = _skeleton_pairs(model)
         trials = []
-        for trial, motion in cal.motions.items():
+        for trial in cal.motions:
             try:
-                frames = _trial_frames(model, motion, measured.get(trial), pairs)
+                frames = _trial_frames(model, *cal.ik_motion(trial, problems), measured.get(trial), pairs)
             except (OsimcalError, OSError, ValueError) as exc:
                 problems.append(f"{label}: no 3D view of {trial}: {exc}")
                 continue

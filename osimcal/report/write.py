@@ -95,9 +95,6 @@ def _slug(text: str) -> str:
 
 def _trial_figures(results, problems) -> tuple[dict, dict]:
     """({file: png} joint angles, {file: png} marker-error heat maps) of each calibration's own trials."""
-    from ..kinematics.motion import coordinates_from_motion
-    from ..mocap import read_motion
-
     angles, heat = {}, {}
     several = len(results.calibrations) > 1
     for cal in results.calibrations:
@@ -107,8 +104,7 @@ def _trial_figures(results, problems) -> tuple[dict, dict]:
             title = f"{trial}" + (f" (calibration {cal.name})" if several else "")
             if model is not None and trial in cal.motions:
                 try:
-                    table = read_motion(cal.motions[trial])
-                    png = plots.joint_angles(model, table.times, coordinates_from_motion(model, table), f"joint angles: {title}")
+                    png = plots.joint_angles(model, *cal.ik_motion(trial, problems), f"joint angles: {title}")
                 except (OsimcalError, OSError, ValueError) as exc:
                     problems.append(f"calibration {cal.name}: no joint angles of {trial}: {exc}")
                     png = None

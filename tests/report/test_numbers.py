@@ -147,3 +147,22 @@ def test_a_rewritten_report_removes_its_own_stale_files_and_no_one_elses(cross_o
     assert (out / "report_reference.csv").read_text() == "length,mm\n"
     assert not (out / "report_heatmap_gone.png").exists()
     assert (out / "report_cross_matrix.csv").is_file()
+
+
+def test_each_motion_and_model_is_read_once_per_report(cross_outdir, tmp_path, monkeypatch):
+    """The joint-angle plots and the 3D view share one reading of each IK motion, and the lengths
+    table one reading of the generic model that every calibration of a cross run shares."""
+    from osimcal.report import lengths, results
+
+    out = tmp_path / "copy"
+    shutil.copytree(cross_outdir, out)
+    motions, models = [], []
+    real_motion, real_load = results.read_motion, results.load_quietly
+    monkeypatch.setattr(results, "read_motion", lambda path: motions.append(path) or real_motion(path))
+    monkeypatch.setattr(results, "load_quietly", lambda path, *a: models.append(path) or real_load(path, *a))
+    write_report(out)
+    iks = [p for p in motions if str(p).endswith("_ik.mot")]
+    assert len(iks) == len(PARTS) and len(set(iks)) == len(iks), iks  # each calibration's own motion, once
+    generic = [p for p in models if not str(p).endswith("_calibrated.osim")]
+    assert len(generic) == 1, generic
+    assert (out / "report.html").is_file()
