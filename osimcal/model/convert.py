@@ -10,6 +10,8 @@ What changes, as OpenSim 4.6's own conversion does it:
   ``<body>_geom_frame_<i>`` in the body's components;
 - markers, path points and contact geometry name frames by socket (``/bodyset/<body>``),
   conditional and moving path points their coordinates (``/jointset/<joint>/<coordinate>``);
+- the model's name loses its whitespace ("Dynamic Mocap Model" -> "DynamicMocapModel"), which a
+  4.x component name may not hold;
 - ``isDisabled`` becomes ``isEnforced`` (constraints) or ``appliesForce`` (forces); a muscle's
   ``min_control`` of 0 is dropped (4.x muscles default to their minimum activation).
 
@@ -273,7 +275,7 @@ class _Converter:
     # --- the document --------------------------------------------------------------------------
     def run(self):
         root = etree.Element("OpenSimDocument", Version="40000")
-        new_model = _sub(root, "Model", name=self.old.get("name", ""))
+        new_model = _sub(root, "Model", name="".join(self.old.get("name", "").split()))  # OpenSim drops its whitespace
         ground = _sub(new_model, "Ground", name="ground")
         for tag in _PROPERTIES:
             if child(self.old, tag) is not None:

@@ -175,12 +175,20 @@ def scale_inertia(mass: float, inertia, s, scale_mass: bool):
     return new_mass, np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
 
 
-def _require_4x(model) -> None:
-    model_el = model_element(model.document)
-    if model_el is None or child(model_el, "JointSet") is None or model.version < 30500:
-        raise UnsupportedComponentError(
-            model.path or "model", f"scaling needs a 4.x model document (this one is version {model.version}); "
-            "open and save it once in OpenSim 4 to convert it")
+def _in_4x_format(model):
+    """`model`, or its 4.x conversion when it is an OpenSim 2.x/3.x document (said in one
+    OsimcalWarning): OpenSim 4.6's ScaleTool also converts such a model on loading and writes the
+    scaled one in the 4.x format."""
+    from ..model.convert import model_4x
+
+    converted = model_4x(model)
+    if converted is not model:
+        warnings.warn(f"{model.path or 'model'}: an OpenSim document of version {model.version}: scaled in its 4.x "
+                      "conversion (as OpenSim 4.6 does), so the scaled model is written in the 4.x format",
+                      OsimcalWarning, stacklevel=3)
+    if child(model_element(converted.document), "JointSet") is None:
+        raise UnsupportedComponentError(converted.path or "model", "scaling needs a model with a <JointSet>")
+    return converted
 
 
 class _Scaler:
@@ -335,7 +343,7 @@ def scale_model(model, factors: dict, *, mass=None, preserve_mass_distribution: 
 
     Parameters
     ----------
-    model : a 4.x `Model` (not modified).
+    model : a `Model` (not modified); a 2.x/3.x one is scaled in its 4.x conversion.
     factors : {body name: (sx, sy, sz) or one number}; bodies absent are not scaled.
     mass : subject mass in kg: every body's mass and inertia are then multiplied by
         mass / (total mass after scaling). None keeps the scaled masses.
@@ -347,7 +355,7 @@ def scale_model(model, factors: dict, *, mass=None, preserve_mass_distribution: 
     """
     scales = check_factors(model, factors)
     mass = check_mass(mass)
-    _require_4x(model)
+    model = _in_4x_format(model)
     before = path_lengths(model)
     tree = copy.deepcopy(model.document)
     scaler = _Scaler(model, tree, scales)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from osimcal.errors import ConfigError, UnsupportedComponentError
+from osimcal.errors import ConfigError, OsimcalWarning, UnsupportedComponentError
 from osimcal.model import load_model
 from osimcal.model.functions import LinearFunction, MultiplierFunction
 from osimcal.model.parse import model_from_tree
@@ -104,11 +104,14 @@ def test_bad_mass_is_a_config_error(tmp_path, mass):
         scale_model(_model(tmp_path), {"b1": 1.1}, mass=mass)
 
 
-def test_legacy_documents_are_refused(tmp_path):
+def test_a_legacy_document_is_scaled_in_its_4x_conversion_with_a_warning(tmp_path):
     path = tmp_path / "legacy.osim"
     path.write_text(legacy_model_30000())
-    with pytest.raises(UnsupportedComponentError, match="4.x"):
-        scale_model(load_model(path), {"b1": 1.1})
+    legacy = load_model(path)
+    with pytest.warns(OsimcalWarning, match="version 30000: scaled in its 4.x conversion"):
+        scaled = scale_model(legacy, {"b1": 1.1})
+    assert scaled.version >= 30500 and scaled.document.getroot().find(".//JointSet") is not None
+    assert legacy.version == 30000  # the input is not modified
 
 
 def test_non_uniform_factors_on_a_coupled_translation_parent_are_refused(shared):
@@ -151,6 +154,31 @@ def test_same_factors_same_model_as_opensim(osim, shared, tmp_path, case, kind, 
     # our file loads in OpenSim 4.6, and OpenSim's FK of it agrees with ours
     ours_path = write_model(ours, tmp_path / "ours.osim")
     osim.Model(str(ours_path)).initSystem()
+    assert opensim_fk_error(osim, ours_path, load_model(ours_path)) < 1e-9
+
+
+@pytest.mark.parametrize("model_file", ["opensim-core/tracking10dof/subject01.osim",  # version 30000
+                                        "opensim-core/gait2392_walks/subject01_gait2392_scaled.osim",  # 20303
+                                        "opensim-core/ik/constraintTest_ikOnly.osim"])  # 20302
+def test_legacy_corpus_models_scale_as_opensim_scales_them(osim, shared, tmp_path, model_file):
+    """OpenSim 4.6 converts a 2.x/3.x model on loading and scales that: so does scale_model."""
+    model_path = shared("corpus", *model_file.split("/"))
+    model = load_model(model_path)
+    factors = random_factors(model, seed=len(model_file))
+    with pytest.warns(OsimcalWarning, match="4.x conversion"):
+        ours = scale_model(model, factors, mass=70.0)
+    theirs = load_model(opensim_scale(osim, model_path, None, factors, tmp_path / "theirs.osim", mass=70.0))
+    errors = compare(ours, theirs)
+    # OpenSim prints its conversion's offset frames rounded (6 digits): its printed, unscaled
+    # conversion of constraintTest poses 1.2e-6 m from its own FK of the 3.x file, where osimcal's
+    # conversion poses within 1e-15 m of it. So bodies and markers to 5e-6 m here, and the FK of
+    # the file osimcal writes, in OpenSim, to 1e-9 m below.
+    assert errors["bodies"] < 5e-6 and errors.get("markers", 0.0) < 5e-6 and errors["mass"] < 1e-9, errors
+    assert errors["muscles"] < 1e-5, errors
+    # and the inertia by up to 3e-6 of its value (the same print of tracking10dof): relative, 1e-5
+    ours_I, theirs_I = (np.array([b.inertia for b in m.bodies]) for m in (ours, theirs))
+    assert np.all(np.abs(ours_I - theirs_I) <= 1e-5 * np.abs(theirs_I).max(axis=1, keepdims=True) + 1e-15), (ours_I, theirs_I)
+    ours_path = write_model(ours, tmp_path / "ours.osim")
     assert opensim_fk_error(osim, ours_path, load_model(ours_path)) < 1e-9
 
 
