@@ -164,22 +164,28 @@ def _start_check(summary: dict) -> dict:
 
 
 def _history_errors(summary: dict) -> tuple:
-    history = summary.get("iterations") or []
-    errors = [h.get("mean_error_m") for h in history if h.get("mean_error_m") is not None]
-    return (errors[0], errors[-1]) if errors else (None, None)
+    """(start, final, final on the start's frames) mean marker distances (m) of a calibration's
+    history: the start is measured on the loop's frames, the final error (after a polish) on every
+    frame, so the change from the start compares the loop's frames (`calibration_frames_error_m`)."""
+    history = [h for h in summary.get("iterations") or [] if h.get("mean_error_m") is not None]
+    if not history:
+        return None, None, None
+    last = history[-1]
+    return history[0]["mean_error_m"], last["mean_error_m"], last.get("calibration_frames_error_m", last["mean_error_m"])
 
 
 def calibration_health(summary: dict) -> dict:
     """Verdict on a calibration from its summary (calibration.json's content): the final mean
     marker distance, the change from the uniformly scaled start, the segment factors (band and
     bounds), the starting scale against the height, and the IK of every trial (failed frames)."""
-    start, final = _history_errors(summary)
+    start, final, same_frames = _history_errors(summary)
     checks = {"mean_error": _mean_error_check(final, "calibration")}
-    if start is not None and final is not None:
+    if start is not None:
         ratio, margin = WORSE_THAN_START
-        checks["improvement"] = _check(final <= max(ratio * start, start + margin),
-                                       f"the calibration ended worse than its uniformly scaled start "
-                                       f"({1000 * start:.1f} -> {1000 * final:.1f} mm)", start_m=start, final_m=final)
+        same_frames = np.inf if same_frames is None else same_frames  # None: every calibration frame failed
+        checks["improvement"] = _check(same_frames <= max(ratio * start, start + margin),
+                                       f"the calibration ended worse than its uniformly scaled start on the calibration "
+                                       f"frames ({1000 * start:.1f} -> {1000 * same_frames:.1f} mm)", start_m=start, final_m=same_frames)
     factors = {b: _flat(f) for b, f in summary.get("factors", {}).items()}
     checks["factor_band"] = _band_check(factors)
     checks["factor_bounds"] = _bounds_check(summary, factors)

@@ -48,6 +48,18 @@ def test_each_check_fails_on_its_case(changes, check, words):
     assert words in health["problems"][0]
 
 
+def test_the_change_from_the_start_compares_the_same_frames():
+    """The start is measured on the loop's frames and the polished result on every frame (here a
+    static trial the model cannot fit dominates them): the verdict compares the loop's frames."""
+    polished = {"iteration": "polish", "mean_error_m": 0.028, "calibration_frames_error_m": 0.012}
+    health = calibration_health(_summary(iterations=[{"mean_error_m": 0.020}, polished]))
+    assert health["checks"]["improvement"]["ok"] and health["checks"]["improvement"]["final_m"] == 0.012
+    worse = dict(polished, calibration_frames_error_m=0.025)
+    assert not calibration_health(_summary(iterations=[{"mean_error_m": 0.020}, worse]))["checks"]["improvement"]["ok"]
+    failed = dict(polished, calibration_frames_error_m=None)  # every loop frame failed in the final IK
+    assert not calibration_health(_summary(iterations=[{"mean_error_m": 0.020}, failed]))["checks"]["improvement"]["ok"]
+
+
 class _IK:
     def __init__(self, errors, failed):
         self.errors, self.failed = np.asarray(errors, float), np.asarray(failed, bool)

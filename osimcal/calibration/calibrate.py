@@ -34,7 +34,7 @@ from ..ik.solver import marker_errors, solve_batch
 from ..ik.starts import solve_from_first
 from ..progress import as_progress
 from . import lsq
-from .geometry import linear_geometry, scaled_model, segment_lengths
+from .geometry import check_calibratable, linear_geometry, scaled_model, segment_lengths
 from .identifiability import length_status, tie_notes
 from .joint import joint_leverage, joint_precision, solve_joint
 from .parameters import build_parameters
@@ -283,6 +283,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     from .holdout import out_of_sample
     from .intervals import bootstrap_intervals, posterior_intervals
 
+    check_calibratable(model)
     report = as_progress(progress)
     say = report.event
     run, notes = _prepare(model, trials, static, uniform_factor, options, height)
@@ -315,7 +316,8 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     final_error = _mean_error(ik.values())  # (raises when every frame failed)
     if initial is not None:
         history.append({"iteration": "polish", "mean_error_m": final_error, "criterion": None,
-                        "factors": np.asarray(k).tolist(), "frames": int(pairs.shape[0])})
+                        "factors": np.asarray(k).tolist(), "frames": int(pairs.shape[0]),
+                        "calibration_frames_error_m": _finite_or_none(_calibration_frames_error(run, ik, chosen))})
         say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * final_error:.2f} mm")
     q_fit = np.concatenate([ik[run.trial_names[t]].q[[f]] for t, f in pairs])
     final_problem = run.problem(pairs, q_fit)
@@ -325,7 +327,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     factors_weak = [w for w in weak if w.startswith("factor:")]
     if factors_weak:
         notes.append("segment factors the data and the priors barely determine (posterior SD above 5 %): " + ", ".join(factors_weak))
-    notes += _worse_than_start(run, history, ik, chosen)
+    notes += _worse_than_start(history[0]["mean_error_m"], _calibration_frames_error(run, ik, chosen))
     status = length_status(model, run.params, options.tied, run.detected)
     precision = run.precision(final_problem, theta, q_fit)
     intervals = posterior_intervals(run, theta, precision, status)
@@ -526,17 +528,22 @@ def _bound_notes(run, theta) -> list[str]:
     return out
 
 
-def _worse_than_start(run, history, ik, chosen) -> list[str]:
-    """A warning when the calibrated geometry fits the loop's frames worse than the uniform start."""
-    errors = []
-    for t, f in chosen:
-        r = ik[run.trial_names[t]]
-        if not r.failed[f]:
-            errors.append(r.errors[f])
-    final = float(np.nanmean(np.concatenate(errors))) if errors else np.inf
-    if final > history[0]["mean_error_m"]:
+def _calibration_frames_error(run, ik, chosen) -> float:
+    """Mean marker distance (m) of the final IK over the loop's frames (`chosen`), the frames its
+    iteration 0 measured the uniform start on; inf when every one of them failed."""
+    errors = [ik[run.trial_names[t]].errors[f] for t, f in chosen if not ik[run.trial_names[t]].failed[f]]
+    return float(np.nanmean(np.concatenate(errors))) if errors else np.inf
+
+
+def _finite_or_none(value: float):
+    return value if np.isfinite(value) else None
+
+
+def _worse_than_start(start: float, final: float) -> list[str]:
+    """A warning when the calibrated geometry fits the loop's frames worse than the uniform start (m)."""
+    if final > start:
         return [f"the calibrated model fits the calibration frames worse than the uniformly scaled start "
-                f"({1000 * final:.2f} mm against {1000 * history[0]['mean_error_m']:.2f} mm): do not use it"]
+                f"({1000 * final:.2f} mm against {1000 * start:.2f} mm): do not use it"]
     return []
 
 

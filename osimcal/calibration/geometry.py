@@ -27,11 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import UnsupportedComponentError
 from ..kinematics.forward import kinematic_state
 from ..model.functions import LinearFunction, MultiplierFunction
 from ..model.types import GROUND, Frame, Marker, readonly
 
-__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis"]
+__all__ = ["check_calibratable", "scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis"]
 
 
 def _is_dof(function) -> bool:
@@ -134,6 +135,17 @@ class LinearGeometry:
         return self.A0 + np.einsum("fmiba,ba->fmi", self.A, k) + np.einsum("fmij,mj->fmi", self.R, kb * d)
 
 
+def check_calibratable(model) -> None:
+    """Raise UnsupportedComponentError, naming the joint and its line, when `model` has a joint
+    whose shape the segment factors would scale non-linearly in this decomposition (ellipsoid
+    radii, winging origin, curvature length). `scale` and `ik` take such models; `calibrate` not yet."""
+    for joint in model.joints:
+        if joint.ellipsoid_radii is not None or joint.curve_length is not None:
+            raise UnsupportedComponentError(
+                model.path or "model", f"joint '{joint.name}' ({joint.type}): calibrating the segment lengths of a model "
+                f"with a {joint.type} is not supported yet (osimcal scale and osimcal ik take this model)", joint.line)
+
+
 def linear_geometry(model, q) -> LinearGeometry:
     """The decomposition of the marker positions of model at coordinates q (F, n_coordinates)."""
     state = kinematic_state(model, q)
@@ -161,8 +173,6 @@ def linear_geometry(model, q) -> LinearGeometry:
                 scaled = scaled + piece[:, :, None] * np.eye(3)[0]  # a coupled translation: by k_parent,x
             else:
                 scaled = scaled + piece[:, :, None] * ax.axis  # scaled by axis . k_parent
-        if joint.ellipsoid_radii is not None or joint.curve_length is not None:
-            raise NotImplementedError(f"joint '{joint.name}': calibration of {joint.type} offsets is not supported")
         child_piece = -(R[:, b] * joint.X_B_M[:3, 3])  # (F, 3, 3)
         origin_A[:, b] = origin_A[:, P]
         origin_0[:, b] = origin_0[:, P] + unscaled
