@@ -61,12 +61,17 @@ def _check(ok: bool, problem: str, **values) -> dict:
     return out
 
 
-def _mean_error_check(mean_m, what: str) -> dict:
+def _mean_error_check(mean_m, what: str, trials: dict | None = None) -> dict:
+    """The mean marker distance (m) against REJECT_MEAN_ERROR_M; `trials` ({name: mean m}) are
+    named in the problem when there are several, so that the trial at fault shows."""
     if mean_m is None or not math.isfinite(mean_m):
         return _check(False, f"{what}: no mean marker distance (every frame failed?)", value_m=None,
                       limit_m=REJECT_MEAN_ERROR_M)
+    per_trial = ""
+    if trials and len(trials) > 1:
+        per_trial = " (" + ", ".join(f"{n} {1000 * m:.1f} mm" if m is not None else f"{n} failed" for n, m in trials.items()) + ")"
     return _check(mean_m <= REJECT_MEAN_ERROR_M,
-                  f"{what}: mean marker distance {1000 * mean_m:.1f} mm is above {1000 * REJECT_MEAN_ERROR_M:.0f} mm, "
+                  f"{what}: mean marker distance {1000 * mean_m:.1f} mm{per_trial} is above {1000 * REJECT_MEAN_ERROR_M:.0f} mm, "
                   "an error a lab would reject (wrong model, marker set, units or subject height?)",
                   value_m=float(mean_m), limit_m=REJECT_MEAN_ERROR_M)
 
@@ -179,7 +184,8 @@ def calibration_health(summary: dict) -> dict:
     marker distance, the change from the uniformly scaled start, the segment factors (band and
     bounds), the starting scale against the height, and the IK of every trial (failed frames)."""
     start, final, same_frames = _history_errors(summary)
-    checks = {"mean_error": _mean_error_check(final, "calibration")}
+    trials = {n: r.get("mean_marker_distance_m") for n, r in (summary.get("ik") or {}).items()}
+    checks = {"mean_error": _mean_error_check(final, "calibration", trials)}
     if start is not None:
         ratio, margin = WORSE_THAN_START
         same_frames = np.inf if same_frames is None else same_frames  # None: every calibration frame failed

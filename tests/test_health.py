@@ -48,6 +48,14 @@ def test_each_check_fails_on_its_case(changes, check, words):
     assert words in health["problems"][0]
 
 
+def test_a_large_mean_error_names_each_trial_s_error():
+    trials = {"walk": {"frames": 150, "failed_frames": 0, "mean_marker_distance_m": 0.018},
+              "static": {"frames": 300, "failed_frames": 0, "mean_marker_distance_m": 0.0512}}
+    health = calibration_health(_summary(iterations=[{"mean_error_m": 0.05}, {"mean_error_m": 0.0402}], ik=trials))
+    assert not health["trustworthy"]
+    assert "mean marker distance 40.2 mm (walk 18.0 mm, static 51.2 mm) is above 30 mm" in health["problems"][0]
+
+
 def test_the_change_from_the_start_compares_the_same_frames():
     """The start is measured on the loop's frames and the polished result on every frame (here a
     static trial the model cannot fit dominates them): the verdict compares the loop's frames."""
