@@ -15,7 +15,8 @@ What changes, as OpenSim 4.6's own conversion does it:
 - ``isDisabled`` becomes ``isEnforced`` (constraints) or ``appliesForce`` (forces); a muscle's
   ``min_control`` of 0 is dropped (4.x muscles default to their minimum activation).
 
-Kept: bodies, wrap objects, joints, coordinates, markers, CoordinateCouplerConstraints, forces
+Kept: bodies, wrap objects, joints, coordinates, markers, CoordinateCouplerConstraints,
+PointConstraints and ConstantDistanceConstraints (``body_1``/``body_2`` become socket paths), forces
 with a GeometryPath (muscles, path actuators, ligaments, path springs) and the force types in
 `SIMPLE_FORCES`, contact geometry. Dropped, with one `OsimcalWarning` naming them: other
 constraints, other forces, controllers, probes, components (they name bodies or actuators in
@@ -61,6 +62,9 @@ def _sub(parent, tag, text=None, **attrs):
 
 def _numbers(values) -> str:
     return " ".join(repr(float(v)) for v in values)
+
+
+_CONSTRAINTS = frozenset({"CoordinateCouplerConstraint", "PointConstraint", "ConstantDistanceConstraint"})
 
 
 def _frame(name: str) -> str:
@@ -233,13 +237,15 @@ class _Converter:
         return new
 
     def constraint(self, c):
-        if c.tag != "CoordinateCouplerConstraint":
+        if c.tag not in _CONSTRAINTS:
             self.drop(c, "constraint type not converted")
             return None
         new = etree.Element(c.tag, name=c.get("name", ""))
         _sub(new, "isEnforced", "false" if bool_of(c, "isDisabled", False, self.path) else "true")
         for prop in elements(c):
-            if prop.tag != "isDisabled":
+            if prop.tag in ("body_1", "body_2"):  # body names become socket paths, as OpenSim 4.6 converts them
+                _sub(new, f"socket_{prop.tag}", _frame((prop.text or "").strip()))
+            elif prop.tag != "isDisabled":
                 new.append(copy.deepcopy(prop))
         return new
 

@@ -215,3 +215,28 @@ def test_model_write_round_trips_and_protects_its_source(shared, tmp_path):
     assert "ForceSet" in out.read_text() and "Thelen2003Muscle" in out.read_text()  # what we do not model survives
     with pytest.raises(ConfigError, match="overwrite"):
         model.write(shared("arm26", "arm26.osim"))
+
+
+def test_a_3x_point_constraint_survives_the_4x_conversion(osim, shared, tmp_path):
+    """abdbonepin's acromioclavicular PointConstraint (body_1/body_2 by name in 3.0) becomes
+    socket paths; OpenSim loads the converted file with it, and its FK agrees with ours."""
+    import warnings
+
+    from osimcal.model.convert import model_4x
+    from osimcal.model.write import write_model
+    from tests.scaling.helpers import opensim_fk_error
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        legacy = load_model(shared("corpus", "opensim-core", "ik", "subject1_abdbonepin.osim"))
+        converted = model_4x(legacy)
+    assert not [w for w in caught if "dropped" in str(w.message)]
+    (old,), (new,) = legacy.point_constraints, converted.point_constraints
+    assert (old.name, old.body_1, old.body_2) == (new.name, new.body_1, new.body_2) == ("AC", 1, 2)
+    np.testing.assert_array_equal(old.location_1, new.location_1)
+    np.testing.assert_array_equal(old.location_2, new.location_2)
+    path = write_model(converted, tmp_path / "abdbonepin_4x.osim")
+    theirs = osim.Model(str(path))
+    theirs.initSystem()
+    assert theirs.getConstraintSet().get("AC").getConcreteClassName() == "PointConstraint"
+    assert opensim_fk_error(osim, path, load_model(path)) < 1e-9
