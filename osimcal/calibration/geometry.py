@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UnsupportedComponentError
-from ..kinematics.forward import kinematic_state
+from ..kinematics.forward import kinematic_state, winging_rotation
 from ..model.functions import LinearFunction, MultiplierFunction
 from ..model.types import GROUND, Frame, Marker, readonly
 
@@ -82,6 +82,17 @@ def _scaled_translation_axes(joint, s_parent):
     return tuple(axes)
 
 
+def _scaled_shape(joint, s_parent, s_child) -> dict:
+    """The joint-shape fields scaled as `osimcal.scaling.rules` scales them: ellipsoid radii by the
+    parent's factors, the scapula's winging origin by the child's (x, y)."""
+    out = {}
+    if joint.ellipsoid_radii is not None:
+        out["ellipsoid_radii"] = readonly(joint.ellipsoid_radii * s_parent)
+    if joint.winging_origin is not None:
+        out["winging_origin"] = readonly(joint.winging_origin * np.array([s_child[0], s_child[1], 1.0]))
+    return out
+
+
 def scaled_model(model, k, d=None):
     """The model with segment factors k ((B,) or (B, 3)) and marker displacements d (M, 3).
 
@@ -97,7 +108,8 @@ def scaled_model(model, k, d=None):
         X_B_M = np.array(joint.X_B_M)
         X_B_M[:3, 3] *= factor(joint.child)
         joints.append(dataclasses.replace(joint, X_P_F=readonly(X_P_F), X_B_M=readonly(X_B_M),
-                                          axes=_scaled_translation_axes(joint, factor(joint.parent))))
+                                          axes=_scaled_translation_axes(joint, factor(joint.parent)),
+                                          **_scaled_shape(joint, factor(joint.parent), factor(joint.child))))
     frames = {}
     for path, f in model.frames.items():
         X = np.array(f.X_B_F)
@@ -136,11 +148,11 @@ class LinearGeometry:
 
 
 def check_calibratable(model) -> None:
-    """Raise UnsupportedComponentError, naming the joint and its line, when `model` has a joint
-    whose shape the segment factors would scale non-linearly in this decomposition (ellipsoid
-    radii, winging origin, curvature length). `scale` and `ik` take such models; `calibrate` not yet."""
+    """Raise UnsupportedComponentError, naming the joint and its line, when `model` has a
+    ConstantCurvatureJoint, whose bent length the child's factor scales inside the joint's
+    rotation (not decomposed here). `scale` and `ik` take such models; `calibrate` not yet."""
     for joint in model.joints:
-        if joint.ellipsoid_radii is not None or joint.curve_length is not None:
+        if joint.curve_length is not None:
             raise UnsupportedComponentError(
                 model.path or "model", f"joint '{joint.name}' ({joint.type}): calibrating the segment lengths of a model "
                 f"with a {joint.type} is not supported yet (osimcal scale and osimcal ik take this model)", joint.line)
@@ -174,6 +186,10 @@ def linear_geometry(model, q) -> LinearGeometry:
             else:
                 scaled = scaled + piece[:, :, None] * ax.axis  # scaled by axis . k_parent
         child_piece = -(R[:, b] * joint.X_B_M[:3, 3])  # (F, 3, 3)
+        if joint.ellipsoid_radii is not None:
+            ellipsoid, winging = _shape_pieces(model, b, joint, q, R_G_F, R[:, b])
+            scaled = scaled + ellipsoid
+            child_piece = child_piece + winging
         origin_A[:, b] = origin_A[:, P]
         origin_0[:, b] = origin_0[:, P] + unscaled
         if P != GROUND:
@@ -198,18 +214,40 @@ def linear_geometry(model, q) -> LinearGeometry:
     return LinearGeometry(A0, A, R[:, bodies], bodies)
 
 
+def _shape_pieces(model, b, joint, q, R_G_F, R_G_B):
+    """(ellipsoid, winging) (F, 3, 3) of an EllipsoidJoint or ScapulothoracicJoint `b`: column a is
+    the piece of the child's origin that the parent's (ellipsoid radii) or the child's (winging
+    origin) factor on axis a scales. The origin sits at radii * z_E on the ellipsoid (z_E the joint
+    frame's z axis before any winging, in F), and the winging turns it about w0: + R_G_E (I - R_w) w0."""
+    R_G_M = R_G_B @ joint.X_B_M[:3, :3]
+    R_w = winging_rotation(model, b, q) if joint.winging_origin is not None else np.eye(3)
+    R_G_E = R_G_M @ np.swapaxes(R_w, -1, -2)
+    z_E = np.einsum("fji,fj->fi", R_G_F, R_G_E[:, :, 2])  # (F, 3) in F
+    ellipsoid = R_G_F * (joint.ellipsoid_radii * z_E)[:, None, :]
+    winging = np.zeros_like(ellipsoid)
+    if joint.winging_origin is not None:
+        winging = (R_G_E - R_G_E @ R_w) * joint.winging_origin
+    return ellipsoid, winging
+
+
 def _length_vectors(model):
     """[(name 'parent->child', parent index, the unscaled vector (3,) in the parent's frame from
     its proximal joint centre to the child's joint centre)], in the default pose."""
     out = []
     q0 = model.default_q
     coupled = coupled_translations(model)
-    for joint in model.joints:
+    shaped = any(j.ellipsoid_radii is not None for j in model.joints)
+    state = kinematic_state(model, q0[None]) if shaped else None
+    for b, joint in enumerate(model.joints):
         P = joint.parent
         if P == GROUND:
             continue
         parent_joint = model.joints[model.bodies[P].joint]
         distal = joint.X_P_F[:3, 3] + joint.X_P_F[:3, :3] @ _translation_at(joint, q0, coupled)
+        if joint.ellipsoid_radii is not None:  # the child's origin on the ellipsoid (and winged), in the parent's frame
+            R_G_P = state.R[:, P]
+            pieces = _shape_pieces(model, b, joint, state.q, R_G_P @ joint.X_P_F[:3, :3], state.R[:, b])
+            distal = distal + R_G_P[0].T @ (pieces[0] + pieces[1])[0].sum(axis=1)
         out.append((f"{model.bodies[P].name}->{model.bodies[joint.child].name}", P, distal - parent_joint.X_B_M[:3, 3]))
     return out
 

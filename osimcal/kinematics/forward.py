@@ -31,6 +31,7 @@ __all__ = [
     "marker_jacobian",
     "KinematicState",
     "kinematic_state",
+    "winging_rotation",
 ]
 
 
@@ -200,6 +201,13 @@ def _axis_value(function, x, jacobian: bool):
 def _rotation(op: _Rotation, value) -> np.ndarray:
     """(N, 3, 3) rotation of a coordinate-driven axis turned by `value` (N,) rad."""
     return op.P + op.Q * np.cos(value)[:, None, None] + op.S * np.sin(value)[:, None, None]
+
+
+def winging_rotation(model, joint: int, q) -> np.ndarray:
+    """(N, 3, 3) the winging rotation of the ScapulothoracicJoint `joint` (index) at coordinates q
+    (N, n_coordinates, couplers applied): the frame after it in the frame before it."""
+    op = model.kinematic_plan[0][joint].winging
+    return _rotation(op, _axis_value(op.function, np.asarray(q)[:, op.coordinate], False)[0])
 
 
 def _joint_rotation(plan, q, jacobian):

@@ -16,6 +16,10 @@ MODELS = [
     ("gait2392", "gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml"),
     ("leg39", "leg39.osim", None),
     ("arm26", "arm26.osim", None),
+    # a ScapulothoracicJoint (ellipsoid radii with the thorax, winging origin with the scapula)
+    # and a PointConstraint; an OpenSim 3.0 document
+    ("corpus/opensim-core/ik", "subject1_abdbonepin.osim", None),
+    ("corpus/opensim-core/formats", "ThoracoscapularShoulderModel.osim", None),
 ]
 
 

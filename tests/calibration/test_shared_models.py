@@ -73,13 +73,37 @@ def test_a_legacy_model_calibrates_into_a_4x_model_opensim_loads(osim, shared, t
     np.testing.assert_allclose(theirs_xyz, ours.marker_positions(np.array([ours.default_q]))[0], atol=1e-9)
 
 
-def test_a_model_whose_joint_shape_calibration_cannot_scale_is_refused_before_any_work(shared, tmp_path, capsys):
+def test_a_shoulder_on_a_scapulothoracic_joint_calibrates_and_keeps_its_constraint(osim, shared, tmp_path, capsys):
+    """abdbonepin (OpenSim 3.0): a ScapulothoracicJoint, whose ellipsoid and winging origin the
+    factors scale, and an acromioclavicular PointConstraint, which the written 4.x model keeps."""
     from osimcal import cli
 
-    model = shared("corpus", "opensim-core", "ik", "subject1_abdbonepin.osim")
-    trial = shared("corpus", "opensim-core", "ik", "abdbonepin.trc")
+    folder = ("corpus", "opensim-core", "ik")
     out = tmp_path / "out"
-    code = cli.main(["calibrate", str(model), str(trial), "-o", str(out), "-q"])
-    assert code == 2
-    assert "subject1_abdbonepin.osim:530: joint 'scapulothoracic' (ScapulothoracicJoint)" in capsys.readouterr().err
+    code = cli.main(["calibrate", str(shared(*folder, "subject1_abdbonepin.osim")), str(shared(*folder, "abdbonepin.trc")),
+                     "-o", str(out), "-q", "--frames", "10"])
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((out / "calibration.json").read_text())
+    assert summary["health"]["trustworthy"]
+    start, last = summary["iterations"][0]["mean_error_m"], summary["iterations"][-1]
+    assert _on_the_start_frames(last) < start
+    assert summary["ik"]["abdbonepin"]["mean_marker_distance_m"] < 0.005  # bone pins: 6.4 mm uniformly scaled
+    written = out / "subject1_abdbonepin_calibrated.osim"
+    assert [c.name for c in load_model(written).point_constraints] == ["AC"]
+    theirs = osim.Model(str(written))
+    theirs.initSystem()
+    assert theirs.getConstraintSet().getSize() == 1 and theirs.getConstraintSet().get(0).getConcreteClassName() == "PointConstraint"
+
+
+def test_a_constant_curvature_joint_is_refused_before_any_work(tmp_path, capsys):
+    from osimcal import cli
+    from tests.builders import two_body_model_joined_by
+
+    model = tmp_path / "curved.osim"
+    model.write_text(two_body_model_joined_by("ConstantCurvatureJoint"))
+    trial = tmp_path / "trial.trc"
+    trial.write_text("not read: the model is refused first\n")
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(model), str(trial), "-o", str(out), "-q"]) == 2
+    assert "joint 'j2' (ConstantCurvatureJoint): calibrating the segment lengths" in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
