@@ -30,7 +30,7 @@ from ..model.types import GROUND
 __all__ = ["TreeStructure", "tree_structure", "normal_equations", "moves", "pair_terms"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TreeStructure:
     """Which body's joint moves which free coordinate, and which markers lie below it.
 

@@ -25,7 +25,7 @@ MIN_MARKERS = 3
 """A frame with fewer tracked markers present is marked as failed (its pose is not determined)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IKResult:
     """IK of one trial.
 

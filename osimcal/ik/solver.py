@@ -62,7 +62,7 @@ STIFF = 1e6
 """An enforced point constraint weighs this many times the heaviest marker."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IKProblem:
     """What is solved: the model, the tracked markers, weights, tasks and bounds.
 

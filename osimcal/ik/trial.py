@@ -23,7 +23,7 @@ SHORT = 40
 """A trial of at most this many strides (about 4 s) skips the middle level of the coarse-to-fine solve."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TrialSolution:
     """u (N, n_independent), cost (N,), iterations (N,) steps tried; unsettled (N,) frames whose
     solve did not settle or that a neighbour's start still improved; jumps (N,) frames whose

@@ -63,7 +63,7 @@ def coupling_jacobian(model, q) -> np.ndarray:
     return D
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class KinematicState:
     """Poses and (optionally) spatial Jacobians of all bodies for N frames.
 
@@ -90,7 +90,7 @@ class KinematicState:
         return X
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Rotation:
     """A coordinate-driven rotation: R = P + Q cos(v) + S sin(v) for the unit axis."""
 
@@ -102,7 +102,7 @@ class _Rotation:
     S: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _JointPlan:
     parent: int
     ops: tuple  # _Rotation or fixed (3, 3) rotation matrices, in order

@@ -42,7 +42,7 @@ def coordinate_name(column: str) -> str:
     return column
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MotionTable:
     """A .mot/.sto table.
 

@@ -57,7 +57,7 @@ def strip_prefixes(names, path) -> tuple[list[str], list[str]]:
     return bare, sorted({p for _, p in split if p})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MarkerTrajectories:
     """Positions of M markers over N frames.
 

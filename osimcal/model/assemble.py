@@ -38,7 +38,7 @@ from .types import (
 __all__ = ["RawFrame", "RawJoint", "RawBody", "RawMarker", "RawCoupler", "RawPointConstraint", "RawModel", "assemble", "offset"]
 
 
-@dataclass
+@dataclass(eq=False)
 class RawFrame:
     """A frame by component path: `parent` is None for ground and bodies (the bases)."""
 
@@ -49,7 +49,7 @@ class RawFrame:
     meshes: list = field(default_factory=list)  # (name, mesh_file, scale_factors)
 
 
-@dataclass
+@dataclass(eq=False)
 class RawJoint:
     name: str
     type: str
@@ -63,7 +63,7 @@ class RawJoint:
     curve_length: float | None = None
 
 
-@dataclass
+@dataclass(eq=False)
 class RawBody:
     name: str
     path: str
@@ -73,7 +73,7 @@ class RawBody:
     line: int | None = None
 
 
-@dataclass
+@dataclass(eq=False)
 class RawMarker:
     name: str
     frame: str
@@ -83,7 +83,7 @@ class RawMarker:
     line: int | None = None
 
 
-@dataclass
+@dataclass(eq=False)
 class RawCoupler:
     name: str
     dependent: str
@@ -93,7 +93,7 @@ class RawCoupler:
     line: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RawPointConstraint:
     name: str
     frame_1: str
@@ -103,7 +103,7 @@ class RawPointConstraint:
     line: int | None = None
 
 
-@dataclass
+@dataclass(eq=False)
 class RawModel:
     name: str
     path: object

@@ -64,7 +64,7 @@ class Coordinate:
     line: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TransformAxis:
     """One axis of a joint's spatial transform: value = function(q[coordinate]).
 
@@ -79,7 +79,7 @@ class TransformAxis:
     function: object  # osimcal.model.functions.Function
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Joint:
     """A joint as a spatial transform of three rotation and three translation axes.
 
@@ -109,7 +109,7 @@ class Joint:
     line: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Mesh:
     """Geometry attached to a body (directly or on one of its offset frames)."""
 
@@ -120,7 +120,7 @@ class Mesh:
     X_B_F: np.ndarray  # (4, 4) that frame in the body
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Body:
     """A rigid body: mass (kg), centre of mass (m, body frame), inertia about the COM."""
 
@@ -134,7 +134,7 @@ class Body:
     line: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Frame:
     """A physical frame (ground, body or offset frame) resolved to its base body."""
 
@@ -143,7 +143,7 @@ class Frame:
     X_B_F: np.ndarray  # (4, 4) pose of the frame in its base body
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Marker:
     """A model marker: `location` in its parent frame, `location_in_body` in the base body."""
 
@@ -156,7 +156,7 @@ class Marker:
     line: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Coupler:
     """CoordinateCouplerConstraint: q[dependent] = scale_factor * function(q[independent])."""
 
@@ -167,7 +167,7 @@ class Coupler:
     scale_factor: float = 1.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointConstraint:
     """PointConstraint: a point fixed on body_1 and one fixed on body_2 coincide (locations in
     their base bodies, m)."""
@@ -179,7 +179,7 @@ class PointConstraint:
     location_2: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Model:
     """An OpenSim model: kinematic records plus the parsed XML document.
 
