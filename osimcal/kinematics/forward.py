@@ -170,7 +170,7 @@ def build_plan(model) -> tuple:
 
 def _mv(R, v):
     """R (..., 3, 3) times v (..., 3)."""
-    return (R @ v[..., None])[..., 0]
+    return R @ v if v.ndim == 1 else (R @ v[..., None])[..., 0]
 
 
 def _plus(a, b):
@@ -180,7 +180,8 @@ def _plus(a, b):
 
 def cross(a, b):
     """Cross product along the last axis (a faster np.cross for (..., 3) arrays)."""
-    a, b = np.broadcast_arrays(a, b)
+    if a.shape != b.shape:
+        a, b = np.broadcast_arrays(a, b)
     out = np.empty(a.shape)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]

@@ -179,7 +179,7 @@ class PointConstraint:
     location_2: np.ndarray
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)  # its own __repr__
 class Model:
     """An OpenSim model: kinematic records plus the parsed XML document.
 
