@@ -4,9 +4,10 @@ For every corpus case (whole trials; tests/ik/corpus.py), the shared gait2392 wa
 setup, the same walk tiled 10 times, arm26 and leg39: one setup file, run by `osimcal ik --setup`
 as a user runs it (a fresh process, bytecode cached as an installed package has it) and by
 OpenSim 4.6's InverseKinematicsTool.run() in this process (its model loading included, Python's
-and OpenSim's start-up not). Prints the best of 3 wall times and CPU times of each, the ratios,
-and the mean weighted marker RMS of each result (osimcal's forward kinematics, which equals
-OpenSim's, measuring both). The machine is shared: compare ratios, CPU ones when it is loaded.
+and OpenSim's start-up not), the two alternating. Prints the best of 5 wall and CPU times of
+each (of 2 when OpenSim takes over 5 s), the ratios, and the mean weighted marker RMS of each
+result (osimcal's forward kinematics, which equals OpenSim's, measuring both). The machine is
+shared: compare ratios, CPU ones when it is loaded.
 --wholebody also runs the shipped whole-body model on SideStep (calibrated first, not timed).
 Run: python bench/ik.py [case ...] [--wholebody]
 """
@@ -35,7 +36,7 @@ from osimcal.mocap import read_markers, read_motion, write_trc
 from osimcal.model import load_model
 from tests.ik.corpus import CASES, Case, unit_weight_tool, write_setup
 
-REPEATS = 3
+REPEATS, LONG_REPEATS, LONG = 5, 2, 5.0
 
 
 def _shared_cases(folder: Path) -> list[tuple[str, Path]]:
@@ -75,34 +76,37 @@ def _cli_env(cache: Path) -> dict:
 
 
 def run_osimcal(setup: Path, out: Path, env: dict) -> tuple[float, float]:
-    """(best wall s, best CPU s) of `osimcal ik --setup` in a fresh process."""
-    best_wall = best_cpu = np.inf
-    for _ in range(REPEATS):
-        out.unlink(missing_ok=True)
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "osimcal", "-q", "ik", "--setup", str(setup), "-o", str(out)], env=env,
-                              capture_output=True, text=True)
-        wall = time.perf_counter() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if done.returncode not in (0, 3):
-            raise SystemExit(f"osimcal ik failed on {setup}:\n{done.stderr}")
-        best_wall = min(best_wall, wall)
-        best_cpu = min(best_cpu, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
-    return best_wall, best_cpu
+    """(wall s, CPU s) of one `osimcal ik --setup` in a fresh process."""
+    out.unlink(missing_ok=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "osimcal", "-q", "ik", "--setup", str(setup), "-o", str(out)], env=env,
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode not in (0, 3):
+        raise SystemExit(f"osimcal ik failed on {setup}:\n{done.stderr}")
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
 
 def run_opensim(osim, setup: Path, out: Path) -> tuple[float, float]:
-    """(best wall s, best CPU s) of InverseKinematicsTool(setup).run() in this process."""
-    best_wall = best_cpu = np.inf
-    for _ in range(REPEATS):
-        tool = osim.InverseKinematicsTool(str(setup))
-        tool.set_output_motion_file(str(out))
-        wall, cpu = time.perf_counter(), time.process_time()
-        with silenced_stdout():
-            tool.run()
-        best_wall, best_cpu = min(best_wall, time.perf_counter() - wall), min(best_cpu, time.process_time() - cpu)
-    return best_wall, best_cpu
+    """(wall s, CPU s) of one InverseKinematicsTool(setup).run() in this process."""
+    tool = osim.InverseKinematicsTool(str(setup))
+    tool.set_output_motion_file(str(out))
+    wall, cpu = time.perf_counter(), time.process_time()
+    with silenced_stdout():
+        tool.run()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def side_by_side(osim, setup: Path, ours_out: Path, theirs_out: Path, env: dict):
+    """Best (wall, CPU) of each tool over REPEATS runs (LONG_REPEATS when OpenSim takes more
+    than LONG s), the two alternating so that both see the same load on a shared machine."""
+    ours, theirs = [], []
+    while len(ours) < (REPEATS if not theirs or theirs[0][0] < LONG else LONG_REPEATS):
+        ours.append(run_osimcal(setup, ours_out, env))
+        theirs.append(run_opensim(osim, setup, theirs_out))
+    return tuple(np.min(ours, axis=0)), tuple(np.min(theirs, axis=0))
 
 
 def mean_rms(setup: Path, motion: Path) -> float:
@@ -132,8 +136,7 @@ def main(names, wholebody: bool) -> None:
             if names and name not in names:
                 continue
             ours_out, theirs_out = setup.parent / "osimcal.mot", setup.parent / "opensim.mot"
-            ours = run_osimcal(setup, ours_out, env)
-            theirs = run_opensim(osim, setup, theirs_out)
+            ours, theirs = side_by_side(osim, setup, ours_out, theirs_out, env)
             frames = read_motion(ours_out).n_rows
             print(f"{name:16s} {frames:6d} | {ours[0]:11.2f} / {ours[1]:10.2f} | {theirs[0]:12.2f} / {theirs[1]:11.2f} | "
                   f"{theirs[0] / ours[0]:9.1f}x {theirs[1] / ours[1]:4.1f}x | "
