@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import signal
 
 __all__ = ["cleanup_on_death", "create_temporary", "register", "register_restore", "release"]
@@ -69,6 +68,8 @@ def create_temporary(directory, prefix: str, suffix: str, *, folder: bool = Fals
 
 def _remove(path: str) -> None:
     if os.path.isdir(path) and not os.path.islink(path):
+        import shutil  # noqa: PLC0415 (on use: with bz2 and lzma, 5 ms of every command's start-up)
+
         shutil.rmtree(path, ignore_errors=True)
     else:
         with contextlib.suppress(OSError):

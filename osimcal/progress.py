@@ -12,7 +12,6 @@ with ``event`` and ``step`` (`TerminalProgress`, or any other display).
 
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 
@@ -106,6 +105,8 @@ class TerminalProgress:
         started = self._task[2]
         if now - started < self.delay or now - self._drawn_at < self.interval:
             return
+        import shutil  # noqa: PLC0415 (on use: with bz2 and lzma, 5 ms of every command's start-up)
+
         width = shutil.get_terminal_size((80, 24)).columns
         self._shown = format_bar(label, done, total, now - started, width)
         self.stream.write("\r" + self._shown + "\033[K")
