@@ -11,7 +11,7 @@ import numpy as np
 
 from .solver import IKProblem
 
-__all__ = ["periodic_coordinates", "euler_joints", "twin", "canonical_angles", "continuous_angles"]
+__all__ = ["periodic_coordinates", "euler_joints", "twin", "canonical_angles", "continuous_angles", "wrapped"]
 
 
 def periodic_coordinates(model, problem: IKProblem) -> np.ndarray:
@@ -53,11 +53,11 @@ def euler_joints(problem: IKProblem) -> list[list[int]]:
 
 def twin(u, cols) -> np.ndarray:
     """u (n, n_independent) with the joint's angles `cols` on the other Euler branch, wrapped to
-    (-pi, pi]: the same rotation."""
+    [-pi, pi): the same rotation."""
     out = np.array(u, dtype=float)
     a, b, c = (u[:, k] for k in cols)
     out[:, cols[0]], out[:, cols[1]], out[:, cols[2]] = a + np.pi, np.pi - b, c + np.pi
-    out[:, cols] = (out[:, cols] + np.pi) % (2 * np.pi) - np.pi
+    out[:, cols] = wrapped(out[:, cols])
     return out
 
 
@@ -73,13 +73,13 @@ def _same_pose(problem: IKProblem, u_a, u_b) -> np.ndarray:
 
 
 def canonical_angles(problem: IKProblem, u) -> np.ndarray:
-    """The same poses with angles that only matter modulo 2 pi wrapped to (-pi, pi], and each
+    """The same poses with angles that only matter modulo 2 pi wrapped to [-pi, pi), and each
     periodic three-rotation joint on the Euler branch inside its coordinate ranges and nearest
     its default angles. A switch is made only where the marker positions are unchanged."""
     model = problem.model
     periodic = periodic_coordinates(model, problem)
     out = np.array(u, dtype=float)
-    out[:, periodic] = (out[:, periodic] + np.pi) % (2 * np.pi) - np.pi
+    out[:, periodic] = wrapped(out[:, periodic])
     default = problem.base[model.independent]
     lo = np.array([model.coordinates[i].range[0] for i in model.independent])
     hi = np.array([model.coordinates[i].range[1] for i in model.independent])
@@ -107,8 +107,8 @@ def continuous_angles(problem: IKProblem, u) -> np.ndarray:
         alt = twin(out, cols)
         # the twin map preserves angle differences, so whether frame f should sit on the other
         # branch than frame f - 1 does not depend on f - 1's branch: the branches are a parity
-        same = np.abs(_wrapped(out[1:, cols] - out[:-1, cols])).max(axis=1)
-        cross = np.abs(_wrapped(alt[1:, cols] - out[:-1, cols])).max(axis=1)
+        same = np.abs(wrapped(out[1:, cols] - out[:-1, cols])).max(axis=1)
+        cross = np.abs(wrapped(alt[1:, cols] - out[:-1, cols])).max(axis=1)
         parity = np.r_[0, np.cumsum(cross < same)] % 2
         switch = np.flatnonzero(parity == 1)
         if switch.size:
@@ -119,5 +119,6 @@ def continuous_angles(problem: IKProblem, u) -> np.ndarray:
     return out
 
 
-def _wrapped(angles):
+def wrapped(angles):
+    """Angles (rad) wrapped to [-pi, pi)."""
     return (angles + np.pi) % (2 * np.pi) - np.pi

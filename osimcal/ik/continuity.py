@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 
 from ..stats import median
-from .angles import euler_joints, periodic_coordinates, twin
+from .angles import euler_joints, periodic_coordinates, twin, wrapped
 from .solver import IKProblem, evaluate, solve_batch, weighted_rms
 
 __all__ = ["JUMP_LIMIT", "CONTINUITY_BUDGET", "joint_jumps", "repair"]
@@ -60,18 +60,26 @@ REJOIN = np.radians(2.0)
 """A march ends where its solution is within this of the current one in every rotational coordinate."""
 
 
-def _rotational(problem: IKProblem) -> np.ndarray:
+def _turn_masks(problem: IKProblem) -> tuple:
+    """(free rotational, periodic) masks over the independent coordinates: the angles a turn
+    is measured on, and those among them that only matter modulo 2 pi."""
     model = problem.model
-    return problem.free & model.rotational[model.independent]
+    return problem.free & model.rotational[model.independent], periodic_coordinates(model, problem)
 
 
-def joint_jumps(problem: IKProblem, u) -> np.ndarray:
+def _largest_turns(d, masks) -> np.ndarray:
+    """(n,) largest |change| (rad) of a free rotational coordinate in differences d (n,
+    n_independent), periodic ones modulo 2 pi (`_turn_masks`)."""
+    rot, periodic = masks
+    d = np.array(d, dtype=float)
+    d[:, periodic] = wrapped(d[:, periodic])
+    return np.abs(d[:, rot]).max(axis=1, initial=0.0)
+
+
+def joint_jumps(problem: IKProblem, u, masks=None) -> np.ndarray:
     """(N,) largest change of a free rotational coordinate from the frame before (rad; 0 for the
     first), angles that only matter modulo 2 pi compared modulo 2 pi."""
-    rot, periodic = _rotational(problem), periodic_coordinates(problem.model, problem)
-    d = np.diff(u, axis=0)
-    d[:, periodic] = (d[:, periodic] + np.pi) % (2 * np.pi) - np.pi
-    return np.r_[0.0, np.abs(d[:, rot]).max(axis=1, initial=0.0)]
+    return np.r_[0.0, _largest_turns(np.diff(u, axis=0), _turn_masks(problem) if masks is None else masks)]
 
 
 def distinct_frames(frames, n_frames: int) -> np.ndarray:
@@ -185,11 +193,10 @@ def _zones(jump) -> list[tuple[int, int]]:
     return [tuple(z) for z in zones]
 
 
-def _march_step(problem: IKProblem, frames, refs, floor, settings):
+def _march_step(problem: IKProblem, frames, refs, floor, masks, settings):
     """Each frame re-solved from its ref (the march's previous frame), held there at the
     weakest of MARCH_PINS that keeps it within JUMP_LIMIT of the ref and within
     CONTINUITY_BUDGET of its best fit. Returns u (k, n), cost (k,), ok (k,)."""
-    rot, periodic = _rotational(problem), periodic_coordinates(problem.model, problem)
     u_out, c_out = refs.copy(), np.full(len(frames), np.inf)
     ok = np.zeros(len(frames), dtype=bool)
     for pin in MARCH_PINS:
@@ -198,22 +205,19 @@ def _march_step(problem: IKProblem, frames, refs, floor, settings):
             break
         u_new, _ = _pinned(problem, frames[todo], refs[todo], pin, settings)
         c_new = evaluate(problem, u_new, frames[todo], jacobian=False)[0]
-        d = u_new - refs[todo]
-        d[:, periodic] = (d[:, periodic] + np.pi) % (2 * np.pi) - np.pi
-        good = (np.abs(d[:, rot]).max(axis=1, initial=0.0) <= JUMP_LIMIT) & (
+        good = (_largest_turns(u_new - refs[todo], masks) <= JUMP_LIMIT) & (
             weighted_rms(problem, c_new, frames[todo]) <= weighted_rms(problem, floor[frames[todo]], frames[todo]) + CONTINUITY_BUDGET)
         u_out[todo[good]], c_out[todo[good]], ok[todo[good]] = u_new[good], c_new[good], True
     return u_out, c_out, ok
 
 
-def _march(problem: IKProblem, u, floor, origins, direction: int, settings) -> dict:
+def _march(problem: IKProblem, u, floor, origins, direction: int, masks, settings) -> dict:
     """Sequential re-solves, as a warm-started solver makes them: from each origin frame, the
     next frame in `direction` from its solution (`_march_step`), and so on, all marches in step,
     until a march rejoins the current solution (within REJOIN of it) or reaches the end of the
     trial; a march fails where a step finds no continuous fit within the budget.
     Returns {origin: (frames, u, cost)} of the marches that succeeded."""
     N = len(u)
-    rot, periodic = _rotational(problem), periodic_coordinates(problem.model, problem)
     marches = {o: ([], [], []) for o in origins}
     current = {o: u[o] for o in origins}
     alive = set(origins)
@@ -224,10 +228,8 @@ def _march(problem: IKProblem, u, floor, origins, direction: int, settings) -> d
         if not live:
             break
         frames = np.array([o + direction * step for o in live])
-        u_new, c_new, ok = _march_step(problem, frames, np.array([current[o] for o in live]), floor, settings)
-        d = u_new - u[frames]
-        d[:, periodic] = (d[:, periodic] + np.pi) % (2 * np.pi) - np.pi
-        rejoined = np.abs(d[:, rot]).max(axis=1, initial=0.0) < REJOIN
+        u_new, c_new, ok = _march_step(problem, frames, np.array([current[o] for o in live]), floor, masks, settings)
+        rejoined = _largest_turns(u_new - u[frames], masks) < REJOIN
         for k, o in enumerate(live):
             if not ok[k]:
                 alive.discard(o)
@@ -242,15 +244,15 @@ def _march(problem: IKProblem, u, floor, origins, direction: int, settings) -> d
     return {o: tuple(np.array(x) for x in m) for o, m in marches.items()}
 
 
-def _smooth(problem: IKProblem, u, cost, floor, settings) -> bool:
+def _smooth(problem: IKProblem, u, cost, floor, masks, settings) -> bool:
     """Jumps the markers do not ask for removed (module docstring): across every run of jumps,
     a forward march from the frame before it, or, where that fails, a backward march from the
     frame after it. Changes u, cost in place; returns whether anything changed."""
-    zones = _zones(joint_jumps(problem, u) > JUMP_LIMIT)
+    zones = _zones(joint_jumps(problem, u, masks) > JUMP_LIMIT)
     if not zones:
         return False
-    forward = _march(problem, u, floor, [a for a, _ in zones], 1, settings)
-    backward = _march(problem, u, floor, [b for a, b in zones if a not in forward], -1, settings)
+    forward = _march(problem, u, floor, [a for a, _ in zones], 1, masks, settings)
+    backward = _march(problem, u, floor, [b for a, b in zones if a not in forward], -1, masks, settings)
     claimed = np.zeros(len(u), dtype=bool)  # marches that overlap one already taken wait for the next round
     for frames, u_new, c_new in list(forward.values()) + list(backward.values()):
         if frames.size and not claimed[frames].any():
@@ -264,7 +266,8 @@ def repair(problem: IKProblem, u, cost, iterations, cap, settings):
     (module docstring). Returns u, cost, iterations, unsettled (N,)."""
     unsettled = _resolve_from_neighbours(problem, u, cost, iterations, cap, settings)
     floor = cost.copy()
+    masks = _turn_masks(problem)
     for _ in range(SMOOTHING_ROUNDS):
-        if not _smooth(problem, u, cost, floor, settings):
+        if not _smooth(problem, u, cost, floor, masks, settings):
             break
     return u, cost, iterations, unsettled
