@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 
 from ..stats import median
-from .angles import euler_joints, periodic_coordinates, twin, wrapped
+from .angles import continuous_angles, euler_joints, periodic_coordinates, twin, wrapped
 from .solver import IKProblem, evaluate, solve_batch, weighted_rms
 
 __all__ = ["JUMP_LIMIT", "CONTINUITY_BUDGET", "joint_jumps", "repair"]
@@ -265,6 +265,7 @@ def repair(problem: IKProblem, u, cost, iterations, cap, settings):
     """Neighbour re-solves for a better fit, then marches for continuity until nothing changes
     (module docstring). Returns u, cost, iterations, unsettled (N,)."""
     unsettled = _resolve_from_neighbours(problem, u, cost, iterations, cap, settings)
+    u = continuous_angles(problem, u)  # a frame re-solved from the other Euler branch: the same pose, no jump
     floor = cost.copy()
     masks = _turn_masks(problem)
     for _ in range(SMOOTHING_ROUNDS):
