@@ -33,7 +33,7 @@ import numpy as np
 
 from ..stats import median
 from .angles import continuous_angles, euler_joints, periodic_coordinates, twin, wrapped
-from .solver import IKProblem, evaluate, solve_batch, weighted_rms
+from .solver import IKProblem, solve_batch, weighted_rms
 
 __all__ = ["JUMP_LIMIT", "CONTINUITY_BUDGET", "joint_jumps", "repair"]
 
@@ -134,7 +134,9 @@ def _other_branches(problem: IKProblem, u, joints) -> np.ndarray:
 def _pinned(problem: IKProblem, frames, refs, scale: float, settings):
     """Re-solves of `frames` from `refs` (k, n) with every free coordinate also pulled towards
     its ref by a weight `scale` times the frame's marker weights (per rad^2 or m^2): directions
-    the markers barely see stay where the refs have them. Returns (u, iterations)."""
+    the markers barely see stay where the refs have them. Returns u, the cost without the pull
+    (as `solve_batch` reports a cost: that of its last step, predicted when the step was below
+    the tolerance), iterations."""
     free = np.flatnonzero(problem.free)
     present = ~np.isnan(problem.targets[frames, :, 0])
     weight = scale * float(np.mean((present * problem.weights).sum(axis=1)))
@@ -144,8 +146,9 @@ def _pinned(problem: IKProblem, frames, refs, scale: float, settings):
                               task_weights=np.r_[problem.task_weights, np.full(free.size, weight)])
     for shared in ("tree", "bodies_local", "pairs"):  # the same model and markers: no need to derive them again
         sub.__dict__[shared] = getattr(problem, shared)
-    u, _, iterations = solve_batch(sub, refs, np.arange(len(frames)), settings=settings)
-    return u, iterations
+    u, cost, iterations = solve_batch(sub, refs, np.arange(len(frames)), settings=settings)
+    pull = weight * ((u[:, free] - refs[:, free]) ** 2).sum(axis=1)
+    return u, np.maximum(cost - pull, 0.0), iterations
 
 
 def _resolve_from_neighbours(problem: IKProblem, u, cost, iterations, cap, settings):
@@ -203,8 +206,7 @@ def _march_step(problem: IKProblem, frames, refs, floor, masks, settings):
         todo = np.flatnonzero(~ok)
         if todo.size == 0:
             break
-        u_new, _ = _pinned(problem, frames[todo], refs[todo], pin, settings)
-        c_new = evaluate(problem, u_new, frames[todo], jacobian=False)[0]
+        u_new, c_new, _ = _pinned(problem, frames[todo], refs[todo], pin, settings)
         good = (_largest_turns(u_new - refs[todo], masks) <= JUMP_LIMIT) & (
             weighted_rms(problem, c_new, frames[todo]) <= weighted_rms(problem, floor[frames[todo]], frames[todo]) + CONTINUITY_BUDGET)
         u_out[todo[good]], c_out[todo[good]], ok[todo[good]] = u_new[good], c_new[good], True
