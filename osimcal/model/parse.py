@@ -231,12 +231,13 @@ def _read_4x(tree, path, version) -> RawModel:
     markers = []
     for m in elements(child(child(model_el, "MarkerSet"), "objects")):
         markers.append(_marker_4x(m, component_path(m, model_el), m.get("_osimcal_source") or str(path)))
-    couplers = _couplers(model_el, path, enforced_tag="isEnforced")
-    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers)
+    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, enforced_tag="isEnforced")
 
 
-def raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers) -> RawModel:
-    """The raw description with the model-level properties read from the <Model> element."""
+def raw_model(tree, model_el, path, version, frames, bodies, joints, markers, enforced_tag: str) -> RawModel:
+    """The raw description with the model-level properties and the constraints read from the
+    <Model> element; `enforced_tag` is how the document's version says a constraint is on
+    (`_enforced`)."""
     return RawModel(
         name=model_el.get("name", ""),
         path=Path(path),
@@ -246,25 +247,27 @@ def raw_model(tree, model_el, path, version, frames, bodies, joints, markers, co
         bodies=bodies,
         joints=joints,
         markers=markers,
-        couplers=couplers,
+        couplers=_couplers(model_el, path, enforced_tag),
         length_units=text_of(model_el, "length_units", "meters"),
         gravity=floats_of(model_el, "gravity", 3, [0, -9.80665, 0], path),
-        point_constraints=_point_constraints(model_el, path),
+        point_constraints=_point_constraints(model_el, path, enforced_tag),
     )
 
 
-def _enforced(c, path) -> bool:
-    """A constraint's <isEnforced> (4.x), or not its <isDisabled> (3.x)."""
-    if child(c, "isEnforced") is not None:
+def _enforced(c, path, enforced_tag: str) -> bool:
+    """A constraint's <isEnforced> (enforced_tag "isEnforced": 4.x), or not its <isDisabled>
+    ("isDisabled": 3.x). OpenSim 4.6 reads only its version's element: a 4.x document's
+    <isDisabled> leaves the constraint enforced."""
+    if enforced_tag == "isEnforced":
         return bool_of(c, "isEnforced", True, path)
     return not bool_of(c, "isDisabled", False, path)
 
 
-def _point_constraints(model_el, path) -> list:
+def _point_constraints(model_el, path, enforced_tag: str) -> list:
     """The enforced PointConstraints: 4.x names the frames by socket path, 3.x the bodies by name."""
     out = []
     for c in elements(child(child(model_el, "ConstraintSet"), "objects")):
-        if c.tag != "PointConstraint" or not _enforced(c, path):
+        if c.tag != "PointConstraint" or not _enforced(c, path, enforced_tag):
             continue
         frames = []
         for k in ("1", "2"):
@@ -299,11 +302,7 @@ def _couplers(model_el, path, enforced_tag) -> list:
 
             warnings.warn(f"{path}:{c.sourceline}: constraint {describe(c)} is not modelled by osimcal and is ignored", OsimcalWarning, stacklevel=3)
             continue
-        if enforced_tag == "isEnforced":
-            enforced = bool_of(c, "isEnforced", True, path)
-        else:
-            enforced = not bool_of(c, "isDisabled", False, path)
-        if not enforced:
+        if not _enforced(c, path, enforced_tag):
             continue
         function = find_function(child(c, "coupled_coordinates_function"), path)
         if function is None:

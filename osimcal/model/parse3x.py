@@ -80,7 +80,7 @@ def _coordinates(j, path) -> list:
 
 def read(tree, path, version) -> RawModel:
     """Raw description of a 3.x model tree (see `osimcal.model.assemble`)."""
-    from .parse import _couplers, _model_element, custom_joint_axes, custom_joint_coordinates, raw_model  # 4.x/3.x pieces
+    from .parse import _model_element, custom_joint_axes, custom_joint_coordinates, raw_model  # 4.x/3.x pieces
 
     root = tree.getroot()
     model_el = _model_element(root, path)
@@ -138,5 +138,4 @@ def read(tree, path, version) -> RawModel:
         if body is None:
             raise OsimParseError(source, f"marker '{m.get('name')}' names no body", line)
         markers.append(RawMarker(m.get("name"), _body_path(body), floats_of(m, "location", 3, [0, 0, 0], source), bool_of(m, "fixed", False, source), source, line))
-    couplers = _couplers(model_el, path, enforced_tag="isDisabled")
-    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, couplers)
+    return raw_model(tree, model_el, path, version, frames, bodies, joints, markers, enforced_tag="isDisabled")

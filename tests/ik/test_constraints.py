@@ -50,6 +50,35 @@ def test_point_constraint_points_are_opensims(osim, shared, name):
             np.testing.assert_allclose(mine, [p.get(k) for k in range(3)], atol=1e-12)
 
 
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("disabled", [False, True])
+def test_constraint_switch_is_read_as_opensim_reads_it(osim, shared, tmp_path, name, disabled):
+    """The AC constraint switched off, or given the other OpenSim version's switch (3.x
+    <isDisabled>, 4.x <isEnforced>): enforced or not as OpenSim 4.6 takes it."""
+    from lxml import etree
+
+    from osimcal.model.document import read_document
+
+    tree = read_document(shared("corpus", name))  # abdbonepin is Latin-1 without saying so
+    constraint = next(c for c in tree.iter("PointConstraint") if c.get("name") == "AC")
+    own = constraint.find("isEnforced")
+    if own is None:  # 3.x: the switch is <isDisabled>
+        own, other, other_off = constraint.find("isDisabled"), "isEnforced", "false"
+        own_off = "true"
+    else:
+        other, other_off, own_off = "isDisabled", "true", "false"
+    if disabled:
+        own.text = own_off
+    else:  # own switch on, the other version's switch saying off: OpenSim reads its own version's only
+        etree.SubElement(constraint, other).text = other_off
+    path = tmp_path / "model.osim"
+    tree.write(str(path), xml_declaration=True, encoding="UTF-8")
+    theirs = osim.Model(str(path))
+    enforced = bool(theirs.getConstraintSet().get("AC").get_isEnforced())
+    assert enforced is not disabled
+    assert [c.name for c in _load(path).point_constraints] == (["AC"] if enforced else [])
+
+
 def test_ik_keeps_the_constraint_closed(shared):
     model = _load(shared("corpus", MODELS[0]))
     trial = read_markers(shared("corpus", "opensim-core/ik/abdbonepin.trc")).between(0.0, 0.5)
