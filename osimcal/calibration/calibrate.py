@@ -34,7 +34,7 @@ from ..ik.solver import marker_errors, solve_batch
 from ..ik.starts import solve_from_first
 from ..progress import as_progress
 from . import lsq
-from .geometry import check_calibratable, linear_geometry, scaled_model, segment_lengths
+from .geometry import linear_geometry, scaled_model, segment_lengths
 from .identifiability import length_status, tie_notes
 from .joint import joint_leverage, joint_precision, solve_joint
 from .parameters import build_parameters
@@ -283,7 +283,6 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     from .holdout import out_of_sample
     from .intervals import bootstrap_intervals, posterior_intervals
 
-    check_calibratable(model)
     report = as_progress(progress)
     say = report.event
     run, notes = _prepare(model, trials, static, uniform_factor, options, height)

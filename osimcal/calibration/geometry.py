@@ -27,12 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import UnsupportedComponentError
+from ..kinematics.curvature import arc_end
 from ..kinematics.forward import kinematic_state, winging_rotation
 from ..model.functions import LinearFunction, MultiplierFunction
 from ..model.types import GROUND, Frame, Marker, readonly
 
-__all__ = ["check_calibratable", "scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis"]
+__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis"]
 
 
 def _is_dof(function) -> bool:
@@ -84,12 +84,15 @@ def _scaled_translation_axes(joint, s_parent):
 
 def _scaled_shape(joint, s_parent, s_child) -> dict:
     """The joint-shape fields scaled as `osimcal.scaling.rules` scales them: ellipsoid radii by the
-    parent's factors, the scapula's winging origin by the child's (x, y)."""
+    parent's factors, the scapula's winging origin by the child's (x, y), the bent length of a
+    ConstantCurvatureJoint by the child's y."""
     out = {}
     if joint.ellipsoid_radii is not None:
         out["ellipsoid_radii"] = readonly(joint.ellipsoid_radii * s_parent)
     if joint.winging_origin is not None:
         out["winging_origin"] = readonly(joint.winging_origin * np.array([s_child[0], s_child[1], 1.0]))
+    if joint.curve_length is not None:
+        out["curve_length"] = joint.curve_length * float(s_child[1])
     return out
 
 
@@ -147,17 +150,6 @@ class LinearGeometry:
         return self.A0 + np.einsum("fmiba,ba->fmi", self.A, k) + np.einsum("fmij,mj->fmi", self.R, kb * d)
 
 
-def check_calibratable(model) -> None:
-    """Raise UnsupportedComponentError, naming the joint and its line, when `model` has a
-    ConstantCurvatureJoint, whose bent length the child's factor scales inside the joint's
-    rotation (not decomposed here). `scale` and `ik` take such models; `calibrate` not yet."""
-    for joint in model.joints:
-        if joint.curve_length is not None:
-            raise UnsupportedComponentError(
-                model.path or "model", f"joint '{joint.name}' ({joint.type}): calibrating the segment lengths of a model "
-                f"with a {joint.type} is not supported yet (osimcal scale and osimcal ik take this model)", joint.line)
-
-
 def linear_geometry(model, q) -> LinearGeometry:
     """The decomposition of the marker positions of model at coordinates q (F, n_coordinates)."""
     state = kinematic_state(model, q)
@@ -190,6 +182,8 @@ def linear_geometry(model, q) -> LinearGeometry:
             ellipsoid, winging = _shape_pieces(model, b, joint, q, R_G_F, R[:, b])
             scaled = scaled + ellipsoid
             child_piece = child_piece + winging
+        if joint.curve_length is not None:
+            child_piece[:, :, 1] += _arc(joint, R_G_F, R[:, b])
         origin_A[:, b] = origin_A[:, P]
         origin_0[:, b] = origin_0[:, P] + unscaled
         if P != GROUND:
@@ -230,13 +224,20 @@ def _shape_pieces(model, b, joint, q, R_G_F, R_G_B):
     return ellipsoid, winging
 
 
+def _arc(joint, R_G_F, R_G_B) -> np.ndarray:
+    """(F, 3) in ground: the end of a ConstantCurvatureJoint's bent segment, which the child's
+    factor on y scales (the segment bends along the joint frame's y axis, in F)."""
+    y_M = np.einsum("fji,fj->fi", R_G_F, (R_G_B @ joint.X_B_M[:3, :3])[:, :, 1])
+    return np.einsum("fij,fj->fi", R_G_F, arc_end(y_M, joint.curve_length))
+
+
 def _length_vectors(model):
     """[(name 'parent->child', parent index, the unscaled vector (3,) in the parent's frame from
     its proximal joint centre to the child's joint centre)], in the default pose."""
     out = []
     q0 = model.default_q
     coupled = coupled_translations(model)
-    shaped = any(j.ellipsoid_radii is not None for j in model.joints)
+    shaped = any(j.ellipsoid_radii is not None or j.curve_length is not None for j in model.joints)
     state = kinematic_state(model, q0[None]) if shaped else None
     for b, joint in enumerate(model.joints):
         P = joint.parent
@@ -248,6 +249,9 @@ def _length_vectors(model):
             R_G_P = state.R[:, P]
             pieces = _shape_pieces(model, b, joint, state.q, R_G_P @ joint.X_P_F[:3, :3], state.R[:, b])
             distal = distal + R_G_P[0].T @ (pieces[0] + pieces[1])[0].sum(axis=1)
+        if joint.curve_length is not None:  # the end of its bent segment, in the parent's frame
+            R_G_P = state.R[:, P]
+            distal = distal + R_G_P[0].T @ _arc(joint, R_G_P @ joint.X_P_F[:3, :3], state.R[:, b])[0]
         out.append((f"{model.bodies[P].name}->{model.bodies[joint.child].name}", P, distal - parent_joint.X_B_M[:3, 3]))
     return out
 

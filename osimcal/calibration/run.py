@@ -12,7 +12,6 @@ from ..mocap import lowpass, read_markers
 from ..model import load_model
 from ..validate import check_height, check_options, check_subject, check_trial_size
 from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
-from .geometry import check_calibratable
 from .output import write_calibration
 from .setup import CalibrationSetup, check_setup, write_setup
 
@@ -100,7 +99,6 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     check_options(options)
     if isinstance(model, (str, Path)):
         model = load_model(model, markers=markers)
-    check_calibratable(model)
     if height is not None:
         height = check_height(height)
     if model_height is not None:

@@ -138,3 +138,26 @@ def test_calibration_kinematics_follow_the_scaling_rule(shared, case, name, mark
     written = scale_model(model, {b.name: float(k[i]) for i, b in enumerate(model.bodies)})
     q = random_poses(model, 6, seed=4)
     np.testing.assert_allclose(scaled_model(model, k).marker_positions(q), written.marker_positions(q), atol=1e-12)
+
+
+@pytest.mark.parametrize("joint_type", ["EllipsoidJoint", "ScapulothoracicJoint", "ConstantCurvatureJoint"])
+def test_joint_shapes_decompose_exactly_and_follow_the_scaling_rule(tmp_path, joint_type):
+    """Ellipsoid radii scale with the parent's factors, the winging origin (x, y) and the bent
+    length (y) with the child's: linear in the factors, and as the scaling rule writes them (which
+    tests/scaling checks against OpenSim's Model.scale for these joints)."""
+    from osimcal.scaling.rules import scale_model
+    from tests.builders import two_body_model_joined_by
+
+    path = tmp_path / "shaped.osim"
+    path.write_text(two_body_model_joined_by(joint_type))
+    model = load_model(path)
+    q = random_poses(model, 6, seed=2)
+    rng = np.random.default_rng(0)
+    k = rng.uniform(0.8, 1.2, (len(model.bodies), 3))
+    d = rng.normal(0, 0.02, (len(model.markers), 3))
+    expected = scaled_model(model, k, d).marker_positions(q)
+    np.testing.assert_allclose(linear_geometry(model, q).positions(k, d), expected, atol=1e-12)
+    written = scale_model(model, {b.name: k[i] for i, b in enumerate(model.bodies)})
+    np.testing.assert_allclose(scaled_model(model, k).body_transforms(q), written.body_transforms(q), atol=1e-12)
+    on_bodies = [i for i, m in enumerate(model.markers) if m.frame in ("/ground", *(f"/bodyset/{b.name}" for b in model.bodies))]
+    np.testing.assert_allclose(scaled_model(model, k).marker_positions(q)[:, on_bodies], written.marker_positions(q)[:, on_bodies], atol=1e-12)

@@ -93,17 +93,3 @@ def test_a_shoulder_on_a_scapulothoracic_joint_calibrates_and_keeps_its_constrai
     theirs = osim.Model(str(written))
     theirs.initSystem()
     assert theirs.getConstraintSet().getSize() == 1 and theirs.getConstraintSet().get(0).getConcreteClassName() == "PointConstraint"
-
-
-def test_a_constant_curvature_joint_is_refused_before_any_work(tmp_path, capsys):
-    from osimcal import cli
-    from tests.builders import two_body_model_joined_by
-
-    model = tmp_path / "curved.osim"
-    model.write_text(two_body_model_joined_by("ConstantCurvatureJoint"))
-    trial = tmp_path / "trial.trc"
-    trial.write_text("not read: the model is refused first\n")
-    out = tmp_path / "out"
-    assert cli.main(["calibrate", str(model), str(trial), "-o", str(out), "-q"]) == 2
-    assert "joint 'j2' (ConstantCurvatureJoint): calibrating the segment lengths" in capsys.readouterr().err
-    assert not out.exists() or not any(out.iterdir())
