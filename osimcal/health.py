@@ -42,6 +42,11 @@ metres has made the fit worse."""
 BOUND_GROUPS_LIMIT = 2
 """This many independent segment factors at their bounds fail the verdict (one is a caution: a
 segment the markers barely see, such as a hand, may rest on its bound)."""
+OFFSET_BOX_LIMIT = 2
+"""This many markers whose calibrated offset rests on the +-max_displacement box fail the verdict.
+The box lies beyond every marker prior (3 SDs of a tracking marker and more), so an offset on it
+is a place neither the model nor the priors allow: one is a caution, several are mislabelled
+markers (left and right swapped?), another marker set or the wrong model."""
 UNTRUSTWORTHY_EXIT = 3
 """Exit status of a command that ran but whose result is not trustworthy."""
 
@@ -149,6 +154,22 @@ def _bounds_check(summary: dict, factors: dict) -> dict:
     return check
 
 
+def _offset_box_check(summary: dict) -> dict:
+    box = (summary.get("inputs", {}).get("options", {}) or {}).get("max_displacement")
+    offsets = summary.get("marker_offsets") or {}
+    if not box:
+        return {}
+    pinned = sorted(m for m, entry in offsets.items() if max(abs(float(v)) for v in entry.get("displacement_m", [0.0])) >= box * (1 - 1e-6))
+    check = _check(len(pinned) < OFFSET_BOX_LIMIT,
+                   f"marker offsets on the {1000 * box:.0f} mm box that bounds them ({', '.join(pinned[:8])}"
+                   f"{', ...' if len(pinned) > 8 else ''}): these markers are where neither the model's sites nor the "
+                   "priors allow; mislabelled markers (left and right swapped?), another marker set, or the wrong model",
+                   at_box=pinned, box_m=float(box), limit=OFFSET_BOX_LIMIT)
+    if pinned and check["ok"]:
+        check["caution"] = f"marker offset on its {1000 * box:.0f} mm box ({pinned[0]}): its placement is held there, not fitted"
+    return check
+
+
 HEIGHT_START_MISMATCH = (0.10, 0.20)
 """The uniform factor fitted to the data and the one from the height may differ by this fraction
 (model height from meshes or given; measured without meshes, which falls short) before the
@@ -195,6 +216,9 @@ def calibration_health(summary: dict) -> dict:
     factors = {b: _flat(f) for b, f in summary.get("factors", {}).items()}
     checks["factor_band"] = _band_check(factors)
     checks["factor_bounds"] = _bounds_check(summary, factors)
+    box = _offset_box_check(summary)
+    if box:
+        checks["offset_box"] = box
     checks.update(_start_check(summary))
     ik = summary.get("ik", {})
     if ik:

@@ -3,6 +3,7 @@ issue's cases (wrong units, a wrong height, a start 25 % too large) end untrustw
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -133,10 +134,46 @@ def test_the_shared_calibration_is_trustworthy(shared, tmp_path):
     model = load_model(case("gait2392_simbody.osim"), markers=case("gait2392_Scale_MarkerSet.xml"))
     result = calibrate(model, [case("subject01_walk1.trc")], static=case("subject01_static.trc"), height=1.80,
                        options=CalibrationOptions(frames=10, polish_frames=20))
-    write_calibration(result, tmp_path, inputs={"options": {"factor_bounds": [0.8, 1.2]}})
+    write_calibration(result, tmp_path, inputs={"options": _BOUNDS})
     health = json.loads((tmp_path / "calibration.json").read_text())["health"]
     assert health["trustworthy"], health["problems"]
     assert health["checks"]["mean_error"]["value_m"] < REJECT_MEAN_ERROR_M
+    assert health["checks"]["offset_box"]["at_box"] == []
+
+
+_BOUNDS = {"factor_bounds": [0.8, 1.2], "max_displacement": CalibrationOptions().max_displacement}
+
+
+def test_offsets_on_their_box_fail_the_verdict_from_two_markers():
+    def offsets(*pinned):
+        return {"marker_offsets": {m: {"displacement_m": [0.1 if m in pinned else 0.02, -0.01, 0.0]} for m in ("a", "b", "c")},
+                "inputs": {"options": _BOUNDS}}
+
+    assert calibration_health(_summary(**offsets()))["checks"]["offset_box"] == {"ok": True, "at_box": [], "box_m": 0.1, "limit": 2}
+    one = calibration_health(_summary(**offsets("b")))
+    assert one["trustworthy"] and "marker offset on its 100 mm box (b)" in one["cautions"][0]
+    two = calibration_health(_summary(**offsets("a", "c")))
+    assert not two["trustworthy"] and "marker offsets on the 100 mm box that bounds them (a, c)" in two["problems"][0]
+
+
+def test_left_and_right_labels_swapped_are_not_trustworthy(shared, tmp_path):
+    """Every R./L. label of the walk and the static swapped: the mirrored subject fits at a
+    plausible marker error (13.4 mm with the default options), but only with offsets pushed to
+    their box."""
+    case = lambda name: shared("gait2392", name)  # noqa: E731
+    swapped = {}
+    for name in ("subject01_walk1.trc", "subject01_static.trc"):
+        trial = read_trc(case(name))
+        names = tuple(n.replace("R.", "#").replace("L.", "R.").replace("#", "L.") for n in trial.names)
+        write_trc(tmp_path / name, dataclasses.replace(trial, names=names))
+        swapped[name] = tmp_path / name
+    model = load_model(case("gait2392_simbody.osim"), markers=case("gait2392_Scale_MarkerSet.xml"))
+    result = calibrate(model, [swapped["subject01_walk1.trc"]], static=swapped["subject01_static.trc"], height=1.80,
+                       options=CalibrationOptions(frames=10, polish_frames=20))
+    write_calibration(result, tmp_path / "out", inputs={"options": _BOUNDS})
+    health = json.loads((tmp_path / "out" / "calibration.json").read_text())["health"]
+    assert not health["trustworthy"]
+    assert not health["checks"]["offset_box"]["ok"], health["checks"]["offset_box"]
 
 
 def test_one_factor_at_its_bound_is_a_caution():
