@@ -104,6 +104,8 @@ class _Rotation:
 
 @dataclass(frozen=True, eq=False)
 class _JointPlan:
+    """How `kinematic_state` evaluates one joint (`build_plan`): its parent body, ops and offsets."""
+
     parent: int
     ops: tuple  # _Rotation or fixed (3, 3) rotation matrices, in order
     t_fixed: np.ndarray | None  # None: zero

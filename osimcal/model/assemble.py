@@ -51,6 +51,8 @@ class RawFrame:
 
 @dataclass(eq=False)
 class RawJoint:
+    """A joint as read: frames by component path, coordinates and axes as the XML gives them."""
+
     name: str
     type: str
     parent_frame: str
@@ -65,6 +67,8 @@ class RawJoint:
 
 @dataclass(eq=False)
 class RawBody:
+    """A body as read: mass (kg), mass centre (m) and inertia in the body frame."""
+
     name: str
     path: str
     mass: float
@@ -75,6 +79,8 @@ class RawBody:
 
 @dataclass(eq=False)
 class RawMarker:
+    """A marker as read: its frame by component path, location (m) in it, and where it was read."""
+
     name: str
     frame: str
     location: np.ndarray
@@ -85,6 +91,8 @@ class RawMarker:
 
 @dataclass(eq=False)
 class RawCoupler:
+    """A CoordinateCouplerConstraint as read: q[dependent] = scale_factor * function(q[independent])."""
+
     name: str
     dependent: str
     independent: list
@@ -95,6 +103,8 @@ class RawCoupler:
 
 @dataclass(frozen=True, eq=False)
 class RawPointConstraint:
+    """A PointConstraint as read: a point (m) on each of two frames that should coincide."""
+
     name: str
     frame_1: str
     location_1: np.ndarray
@@ -105,6 +115,8 @@ class RawPointConstraint:
 
 @dataclass(eq=False)
 class RawModel:
+    """A whole model as read, before `assemble` orders and indexes it."""
+
     name: str
     path: object
     version: int
