@@ -141,9 +141,11 @@ def _numeric_elements(tree):
     """(element, values: list of float) for each element of an lxml tree whose text is a list
     of numbers (text that is not all numbers, such as names and descriptions, is skipped).
     Plain Python floats: most elements hold one to three numbers, too few for numpy to pay."""
-    for element in tree.iter():
+    from lxml import etree  # noqa: PLC0415 (this module also checks marker data, read without lxml)
+
+    for element in tree.iter(etree.Element):  # elements only: no comments or processing instructions
         text = element.text
-        if not text or not isinstance(element.tag, str):
+        if not text:
             continue
         try:
             values = [float(v) for v in text.split()]
