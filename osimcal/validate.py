@@ -182,12 +182,10 @@ def check_model_size(model) -> None:
     """OsimParseError when a body origin or a marker of the model, in its default pose, lies
     beyond `MAX_MODEL_LENGTH_M` from the ground (a joint function or a default value damaged)."""
     from .errors import OsimParseError  # noqa: PLC0415
-    from .kinematics.forward import kinematic_state  # noqa: PLC0415
+    from .kinematics.forward import kinematic_state, marker_arrays, markers_from_state  # noqa: PLC0415
 
-    q = np.array([model.default_q])
-    points = [model.marker_positions(q).reshape(-1, 3)] if model.markers else []
-    points.append(kinematic_state(model, q).p.reshape(-1, 3))
-    points = np.concatenate(points)
+    state = kinematic_state(model, np.array([model.default_q]))
+    points = np.concatenate([markers_from_state(state, *marker_arrays(model)).reshape(-1, 3), state.p.reshape(-1, 3)])
     bad = nonfinite(points)
     if bad is not None or np.abs(points).max() > MAX_MODEL_LENGTH_M:
         raise OsimParseError(model.path, f"the model spans {np.nanmax(np.abs(points)):g} m in its default pose (at most "

@@ -141,10 +141,9 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
 
 def _unobserved(model, markers, free) -> list[str]:
     """Names of free coordinates that move none of the tracked markers (in the default pose)."""
-    from ..kinematics.forward import kinematic_state, markers_from_state, point_jacobian
+    from ..kinematics.forward import kinematic_state, marker_arrays, markers_from_state, point_jacobian
 
-    bodies = np.array([model.markers[k].body for k in markers], dtype=int)
-    local = np.array([model.markers[k].location_in_body for k in markers]).reshape(-1, 3)
+    bodies, local = marker_arrays(model, markers)
     state = kinematic_state(model, model.default_q[None], jacobian=True)
     J = point_jacobian(state, bodies, markers_from_state(state, bodies, local))[0]
     moves = np.abs(J).max(axis=(0, 1)) > 1e-12

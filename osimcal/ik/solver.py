@@ -21,7 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..kinematics.forward import apply_couplers, kinematic_state, markers_from_state
+from ..kinematics.forward import apply_couplers, kinematic_state, marker_arrays, markers_from_state
 from .normal import moves, normal_equations, pair_terms, tree_structure
 
 __all__ = ["IKProblem", "LeastSquares", "SETTINGS", "solve_batch", "marker_errors", "weighted_rms"]
@@ -105,10 +105,7 @@ class IKProblem:
     @cached_property
     def bodies_local(self) -> tuple:
         """(bodies (K,), locations in their bodies (K, 3)) of the tracked markers."""
-        model = self.model
-        bodies = np.array([model.markers[k].body for k in self.markers], dtype=int)
-        local = np.array([model.markers[k].location_in_body for k in self.markers]).reshape(-1, 3)
-        return bodies, local
+        return marker_arrays(self.model, self.markers)
 
     @cached_property
     def tree(self):

@@ -27,6 +27,7 @@ __all__ = [
     "apply_couplers",
     "coupling_jacobian",
     "body_transforms",
+    "marker_arrays",
     "marker_positions",
     "marker_jacobian",
     "KinematicState",
@@ -323,9 +324,12 @@ def body_transforms(model, q) -> np.ndarray:
     return kinematic_state(model, q).poses[:, :-1]
 
 
-def _marker_arrays(model):
-    bodies = np.array([m.body for m in model.markers], dtype=int)
-    local = np.array([m.location_in_body for m in model.markers], dtype=float).reshape(-1, 3)
+def marker_arrays(model, markers=None) -> tuple:
+    """(bodies (M,), locations in their bodies (M, 3) in m) of the model's markers, or of those
+    at the indices `markers`."""
+    chosen = model.markers if markers is None else [model.markers[k] for k in markers]
+    bodies = np.array([m.body for m in chosen], dtype=int)
+    local = np.array([m.location_in_body for m in chosen], dtype=float).reshape(-1, 3)
     return bodies, local
 
 
@@ -336,7 +340,7 @@ def markers_from_state(state: KinematicState, bodies, local) -> np.ndarray:
 
 def marker_positions(model, q) -> np.ndarray:
     """Model marker positions in ground (N, M, 3), in `model.markers` order."""
-    bodies, local = _marker_arrays(model)
+    bodies, local = marker_arrays(model)
     return markers_from_state(kinematic_state(model, q), bodies, local)
 
 
@@ -352,7 +356,7 @@ def marker_jacobian(model, q, *, chunk: int = 256):
 
     Frames are processed `chunk` at a time so the intermediate arrays stay small."""
     q = _as_frames(model, q)
-    bodies, local = _marker_arrays(model)
+    bodies, local = marker_arrays(model)
     n_ind = model.independent.size
     x = np.empty((q.shape[0], len(bodies), 3))
     J = np.empty((q.shape[0], len(bodies), 3, n_ind))
