@@ -589,7 +589,8 @@ def _add_report(sub) -> None:
     p.set_defaults(func=_cmd_report)
 
 
-_COMMANDS = [_add_info, _add_fk, _add_ik, _add_calibrate, _add_convert, _add_scale, _add_report]
+_COMMANDS = {"info": _add_info, "fk": _add_fk, "ik": _add_ik, "calibrate": _add_calibrate, "convert": _add_convert,
+             "scale": _add_scale, "report": _add_report}
 
 _EPILOG = """commands, with an example each (osimcal COMMAND --help for the options):
   osimcal calibrate                                   the default job: the shipped model on the shipped sample
@@ -604,7 +605,20 @@ _EPILOG = """commands, with an example each (osimcal COMMAND --help for the opti
 exit status: 0 done, 2 bad input, 3 ran but the result is not trustworthy (--accept-poor: 0)"""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _requested_command(argv) -> str | None:
+    """The sub-command `argv` runs, when nothing before it but -q (no top-level --help or
+    --version, which list every command) comes first; else None."""
+    for arg in argv:
+        if arg not in ("-q", "--quiet"):
+            return arg if arg in _COMMANDS else None
+    return None
+
+
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The command-line parser; given the arguments it will parse, with only the options of
+    the sub-command they run (argparse builds every option's formatter: a tenth of a short IK's
+    start-up for all commands)."""
+    command = None if argv is None else _requested_command(argv)
     parser = argparse.ArgumentParser(
         prog="osimcal", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_EPILOG,
         description="Fit a generic OpenSim model to one subject: scaling, calibration of segment lengths and marker "
@@ -612,8 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"osimcal {__version__}")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress display (also: osimcal COMMAND -q)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in _COMMANDS:
-        add(sub)
+    for name, add in _COMMANDS.items():
+        if command in (None, name):
+            add(sub)
     return parser
 
 
@@ -634,8 +649,8 @@ def _run(args) -> int:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     warnings.showwarning = _show_warning
     from .janitor import cleanup_on_death
 

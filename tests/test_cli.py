@@ -52,6 +52,19 @@ def test_help_has_every_command_and_an_example_each(capsys):
         assert "-q, --quiet" in text
 
 
+def test_a_command_parses_alike_with_only_its_own_options(capsys):
+    """build_parser(argv) adds the options of argv's command only: the same namespace and help."""
+    argv = ["-q", "ik", "model.osim", "trial.trc", "--start", "0.5", "--weight", "A=2"]
+    assert vars(cli.build_parser().parse_args(argv)) == vars(cli.build_parser(argv).parse_args(argv))
+    for command in COMMANDS:
+        texts = []
+        for parser in (cli.build_parser(), cli.build_parser([command, "--help"])):
+            with pytest.raises(SystemExit):
+                parser.parse_args([command, "--help"])
+            texts.append(capsys.readouterr().out)
+        assert texts[0] == texts[1], command
+
+
 def _piped(reader: str) -> subprocess.CompletedProcess:
     command = f"set -o pipefail; '{sys.executable}' -m osimcal info '{WHOLEBODY}' --json | {reader}"
     return subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120)
