@@ -99,6 +99,17 @@ def run_opensim(osim, setup: Path, out: Path) -> tuple[float, float]:
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
+def startup_cpu(code: str, env: dict) -> float:
+    """Best CPU s of 3 fresh `python -c code` processes."""
+    best = np.inf
+    for _ in range(3):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, check=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        best = min(best, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    return best
+
+
 def side_by_side(osim, setup: Path, ours_out: Path, theirs_out: Path, env: dict):
     """Best (wall, CPU) of each tool over REPEATS runs (LONG_REPEATS when OpenSim takes more
     than LONG s), the two alternating so that both see the same load on a shared machine."""
@@ -130,6 +141,8 @@ def main(names, wholebody: bool) -> None:
         env = _cli_env(folder / "pycache")
         cases = [(c.name, write_setup(c, DATA / "corpus", _subfolder(folder, c.name), None)) for c in CASES]
         cases += _shared_cases(folder)
+        print(f"start-up CPU s, fresh Python: `import numpy` {startup_cpu('import numpy', env):.2f} (in osimcal's times), "
+              f"`import opensim` {startup_cpu('import opensim', env):.2f} (not in OpenSim's)")
         print(f"{'case':16s} {'frames':>6s} | {'osimcal CLI wall / cpu s':>24s} | {'OpenSim run() wall / cpu s':>26s} | "
               f"{'ratio wall':>10s} {'cpu':>5s} | mean weighted RMS mm: osimcal, OpenSim")
         for name, setup in cases:
