@@ -281,7 +281,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     start : how the uniform factor was found (kept in the result).
     """
     from .holdout import out_of_sample
-    from .intervals import bootstrap_intervals, posterior_intervals
+    from .intervals import bootstrap_intervals, posterior_intervals, repeat_covariance, trial_repeats
 
     report = as_progress(progress)
     say = report.event
@@ -329,9 +329,12 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     notes += _worse_than_start(history[0]["mean_error_m"], _calibration_frames_error(run, ik, chosen))
     status = length_status(model, run.params, options.tied, run.detected)
     precision = run.precision(final_problem, theta, q_fit)
-    intervals = posterior_intervals(run, theta, precision, status)
+    repeats = trial_repeats(run, ik, pairs)
+    covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats)
+    intervals = posterior_intervals(run, theta, precision, status, covariance)
     if options.bootstrap:
-        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem)
+        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance)
+    intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
     anthropometry = _z_scores(run.anthropometry, segment_lengths(model, k))
     for n in notes:
         warnings.warn(n, OsimcalWarning, stacklevel=2)

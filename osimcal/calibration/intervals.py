@@ -15,20 +15,31 @@ estimate, can understate the spread along flat directions (on gait2392 subjects 
 follow the priors, resamples plus prior share covered 74 % of the lengths, the posterior 100 %),
 and the posterior understates a noise that is more correlated than its model.
 
+Soft tissue moves with the pose, so a trial that comes back to its poses (every stride of a walk)
+brings the same skin errors back: its frames, independent in time beyond the residuals'
+correlation length, are not independent observations of the geometry. The posterior counts each
+trial's information once per pose it holds (`pose_repeats`, `repeat_covariance`: C (sum_t r_t H_t
++ P) C); this is the posterior the bootstrap is compared with too, whose resamples of one trial
+carry the same strides.
+
 A length that is not measured (it follows another segment's factor, `identifiability`) gets no
 interval. Every interval is the estimate +- 1.96 SD.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from ..model.types import GROUND
 from ..progress import as_progress
 from .geometry import segment_length_jacobian, segment_lengths
+from .joint import joint_precision
 from .stage1 import posterior_covariance, prior_parts
 from .subsets import block_bootstrap, correlation_frames
 
-__all__ = ["posterior_intervals", "bootstrap_intervals"]
+__all__ = ["posterior_intervals", "bootstrap_intervals", "repeat_covariance", "trial_repeats", "pose_repeats"]
 
 
 def _stats(estimate, sd, mean=None, **parts) -> dict:
@@ -84,11 +95,62 @@ def _table(run, theta, variance_of, status, estimate_of=None, mean_of=None):
     return {"factors": factors, "offsets_m": offsets, "lengths_m": out_lengths}
 
 
-def posterior_intervals(run, theta, precision, status) -> dict:
-    """Intervals from the posterior covariance inv(precision) at the MAP estimate theta."""
+def pose_repeats(q, block: int, joint_coordinates) -> float:
+    """How many times a trial's frames repeat their poses (>= 1): of its independent samples,
+    frames `block` apart (the residuals' correlation length), how many of the others each one's
+    pose is as close to as its neighbours in time are, on average.
+
+    Soft tissue moves with the pose: frames that come back to a pose (every stride of a walk)
+    bring its skin artefact back, so they are not independent observations of the geometry, however
+    far apart in time. q : (N, n) the trial's coordinates; joint_coordinates : (n,) which of them are
+    joint angles and translations between segments (not the model's placement in the lab)."""
+    poses = np.asarray(q)[:: max(1, int(block))][:, joint_coordinates]
+    poses = poses[np.all(np.isfinite(poses), axis=1)]
+    if poses.shape[0] < 3:
+        return 1.0
+    step = np.median(np.linalg.norm(np.diff(poses, axis=0), axis=1))
+    distance = np.linalg.norm(poses[:, None] - poses[None, :], axis=2)
+    return float(np.mean((distance < 0.5 * step).sum(axis=1))) if step > 0 else float(poses.shape[0])
+
+
+def repeat_covariance(run, problem, theta, q, pairs, precision, repeats: dict) -> np.ndarray:
+    """(n, n) the posterior covariance with each trial's data counted `repeats[trial]` times too
+    often (`trial_repeats`): C (sum_t r_t H_t + P) C = C + C (sum_t (r_t - 1) H_t) C, C the
+    posterior covariance, H_t the precision trial t's data give (poses marginalised), P the
+    prior's. The estimate is the same; its spread is that of a noise that comes back with the
+    pose. With every r_t = 1 it is C."""
     C = posterior_covariance(precision)
+    omega = np.ones(len(pairs)) if problem.frame_weights is None else problem.frame_weights
+    free = run.coordinate_bounds()[0]
+    P = _prior_precision(problem, theta)
+    extra = np.zeros_like(C)
+    for t in np.unique(pairs[:, 0]):
+        if repeats.get(int(t), 1.0) > 1.0:
+            alone = dataclasses.replace(problem, frame_weights=np.where(pairs[:, 0] == t, omega, 0.0))
+            extra += (repeats[int(t)] - 1.0) * (joint_precision(alone, theta, run.model, q, free=free) - P)
+    return C + C @ extra @ C
+
+
+def trial_repeats(run, ik, fitted) -> dict:
+    """{trial index: pose_repeats} of the dynamic trials among `fitted`'s (trial, frame) pairs."""
+    model = run.model
+    placement = {c for j in model.joints if j.parent == GROUND for c in j.coordinates}
+    joint_coordinates = np.array([i not in placement and not model.coordinates[i].locked for i in range(len(model.coordinates))])
+    out = {}
+    for t in np.unique(fitted[:, 0]):
+        name = run.trial_names[t]
+        if name != run.static and int(t) in run.block:
+            result = ik[name]
+            out[int(t)] = pose_repeats(result.q[~result.failed], run.block[int(t)], joint_coordinates)
+    return out
+
+
+def posterior_intervals(run, theta, precision, status, covariance=None) -> dict:
+    """Intervals from the posterior covariance inv(precision) at the MAP estimate theta, or from
+    `covariance` (`repeat_covariance`) when given."""
+    C = posterior_covariance(precision) if covariance is None else covariance
     table = _table(run, theta, lambda row, key: float(row @ C @ row), status)
-    return dict(table, method="posterior", resamples=0)
+    return dict(table, method="posterior" if covariance is None else "posterior, poses that repeat counted once", resamples=0)
 
 
 def _resample_pairs(run, fitted, blocks, rng):
@@ -104,11 +166,11 @@ def _resample_pairs(run, fitted, blocks, rng):
     return np.concatenate(pairs)
 
 
-def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem) -> dict:
+def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem, covariance=None) -> dict:
     """The final geometric stage re-solved on `run.options.bootstrap` resamples of the frames it
     was fitted on (`fitted`, (trial, frame) pairs), from the converged coordinates: each
-    quantity's variance is the resamples' plus the prior's share of the posterior (module
-    docstring)."""
+    quantity's variance is the resamples' plus the prior's share of the posterior, at least the
+    posterior's (or `covariance`'s, `repeat_covariance`; module docstring)."""
     rng = np.random.default_rng(run.options.seed + 7919)
     blocks = {}
     for t in np.unique(fitted[:, 0]):
@@ -137,14 +199,15 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
     C = posterior_covariance(precision)
     bias = C @ _prior_precision(final_problem, theta) @ C
     values = _resampled_values(run, samples)
+    floor = C if covariance is None else covariance
 
     def variance_of(row, key):
         spread = np.var(values[key], ddof=1) if len(samples) > 1 else 0.0
-        return float(max(spread + row @ bias @ row, row @ C @ row))
+        return float(max(spread + row @ bias @ row, row @ floor @ row))
 
     table = _table(run, theta, variance_of, status, mean_of=lambda key: float(np.mean(values[key])))
     dynamic = [t for t in blocks if run.trial_names[t] != run.static]
-    return dict(table, method="the larger of the posterior and the bootstrap + the prior's share", resamples=int(run.options.bootstrap),
+    return dict(table, method="the larger of the posterior (poses that repeat counted once) and the bootstrap + the prior's share", resamples=int(run.options.bootstrap),
                 block_frames={run.trial_names[t]: int(b) for t, b in blocks.items()}, trials_resampled=len(dynamic) > 1)
 
 
