@@ -220,8 +220,9 @@ class Run:
         free = self.coordinate_bounds()[0]
         leverage = (joint_leverage(problem, theta, self.model, q, free=free) if joint
                     else stage1_leverage(problem, theta, int(free.sum())))
-        self.noise.update(estimate_noise(problem, theta, leverage, self.noise_groups(pairs)))
-        return self.problem(pairs, q)
+        groups = self.noise_groups(pairs)
+        self.noise.update(estimate_noise(problem, theta, leverage, groups))
+        return dataclasses.replace(problem, noise_sd=noise_array(self.noise, groups, self.weights))
 
     def noise_groups(self, pairs) -> np.ndarray:
         """(F, M) the noise group of each marker in each frame: its trial and prior class."""
@@ -335,11 +336,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     if options.bootstrap:
         intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance)
     intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
-    anthropometry = _z_scores(run.anthropometry, segment_lengths(model, k))
+    lengths = segment_lengths(model, k)
+    anthropometry = _z_scores(run.anthropometry, lengths)
     for n in notes:
         warnings.warn(n, OsimcalWarning, stacklevel=2)
     frames_used = [(run.trial_names[t], int(f), float(run.trials[run.trial_names[t]].times[f])) for t, f in chosen]
-    lengths = segment_lengths(model, k)
     table = {name: dict(status[name], length_m=value) for name, value in lengths.items()}
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used, lengths,
                              segment_lengths(model, run.k_base), intervals, weak, notes, converged, run.priors, table,
