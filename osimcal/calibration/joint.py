@@ -139,14 +139,20 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
     return state.theta, state.q, {"cost": state.cost, "iterations": iterations}
 
 
+def _state_at(problem: Stage1Problem, theta, model, q) -> _State:
+    ind = model.independent
+    return _state(problem, model, np.asarray(theta, dtype=float), np.array(q[:, ind], dtype=float), ind, np.array(q[0]))
+
+
+def _precision_of(problem: Stage1Problem, model, s: _State, cols) -> np.ndarray:
+    S, _, _ = _schur(_normal_equations(model, s, cols, problem.displacements[:, 0].astype(int)), 0.0)
+    return S
+
+
 def joint_precision(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:
     """The posterior precision of theta at (theta, q) with the poses marginalised: the undamped
     Schur complement of the joint Gauss-Newton Hessian (n_t, n_t)."""
-    ind = model.independent
-    cols = np.flatnonzero(free)
-    s = _state(problem, model, np.asarray(theta, dtype=float), np.array(q[:, ind], dtype=float), ind, np.array(q[0]))
-    S, _, _ = _schur(_normal_equations(model, s, cols, problem.displacements[:, 0].astype(int)), 0.0)
-    return S
+    return _precision_of(problem, model, _state_at(problem, theta, model, q), np.flatnonzero(free))
 
 
 def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:
@@ -157,16 +163,15 @@ def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarr
     observation (`frame_weights`) has a pose that counts as omega of one too: its pose part is
     scaled by omega. The leverages sum to the effective number of parameters the data determine
     (`osimcal.calibration.noise`)."""
-    ind = model.independent
     cols = np.flatnonzero(free)
-    s = _state(problem, model, np.asarray(theta, dtype=float), np.array(q[:, ind], dtype=float), ind, np.array(q[0]))
+    s = _state_at(problem, theta, model, q)
     F, M = s.present.shape
     J_t = marker_parameter_jacobian(s.theta, s.prob, s.present, s.sw).reshape(F, 3 * M, -1)
     _, J_q = scaled_model(model, s.k, s.d).marker_jacobian(s.q)
     J_q = (J_q[..., cols] * (s.sw * s.present)[..., None, None]).reshape(F, 3 * M, -1)
     A_inv = np.linalg.inv(np.swapaxes(J_q, 1, 2) @ J_q + 1e-9 * np.eye(cols.size))
     K = J_t - J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ J_t))
-    C = posterior_covariance(joint_precision(problem, theta, model, q, free=free))
+    C = posterior_covariance(_precision_of(problem, model, s, cols))
     omega = np.ones(F) if problem.frame_weights is None else problem.frame_weights
     h = omega[:, None] * ((J_q @ A_inv) * J_q).sum(axis=2) + ((K @ C) * K).sum(axis=2)
     return h.reshape(F, M, 3).sum(axis=2)

@@ -236,8 +236,9 @@ def stage1_leverage(problem: Stage1Problem, theta, pose_dof: int) -> np.ndarray:
     (`osimcal.calibration.joint.joint_leverage`)."""
     present, sw = _mask(problem)
     F, M = present.shape
-    J = marker_parameter_jacobian(theta, problem, present, sw).reshape(F, 3 * M, -1)
-    C = posterior_covariance(stage1_hessian(problem, theta))
+    J_all = _jacobian(theta, problem, present, sw)  # marker rows, then the prior's
+    J = J_all[: 3 * F * M].reshape(F, 3 * M, -1)
+    C = posterior_covariance(J_all.T @ J_all)
     h = ((J @ C) * J).sum(axis=2).reshape(F, M, 3).sum(axis=2)
     omega = np.ones(F) if problem.frame_weights is None else problem.frame_weights
     share = present / np.maximum(present.sum(axis=1, keepdims=True), 1)
