@@ -105,8 +105,6 @@ def _settled_check(result, what: str) -> dict:
     """Frames whose IK did not settle (or that a start from a neighbouring frame still improved)
     fail; coordinate jumps between frames that fit better than a continuous alternative are a
     caution (`osimcal.ik.trial`)."""
-    import numpy as np  # noqa: PLC0415
-
     unsettled = np.flatnonzero(result.unsettled) if getattr(result, "unsettled", None) is not None else np.zeros(0, int)
     jumps = np.flatnonzero(result.jumps) if getattr(result, "jumps", None) is not None else np.zeros(0, int)
     out = _check(unsettled.size == 0, f"{what}: {unsettled.size} frames did not settle (the fit there may be short of "
