@@ -264,6 +264,18 @@ class Run:
             errors.append(e[~np.isnan(e)])
         return q_out, float(np.concatenate(errors).mean())
 
+    def correlation_lengths(self, current, ik, trials) -> dict:
+        """{trial index: how many frames apart its marker residuals stop being alike} of `trials`
+        (indices), with the geometry `current` at the poses of `ik` (trial name -> IKResult)."""
+        out = {}
+        for t in trials:
+            name = self.trial_names[t]
+            residuals = current.marker_positions(ik[name].q) - self.measured[t]
+            residuals[:, self.weights == 0] = np.nan
+            residuals[ik[name].failed] = np.nan
+            out[int(t)] = correlation_frames(residuals)
+        return out
+
     def labels(self) -> list[str]:
         return [f"factor:{n}" for n in self.params.factor_names()] + [f"offset:{n}" for n in self.params.displacement_names()]
 
@@ -298,7 +310,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     initial, pairs, holdout = None, chosen, {}
     if options.polish_frames > 0 and options.joint:
         rough = _run_ik(current, run.trials, options.weights, report=report, label=f"IK of {len(run.trials)} trial(s), loose")
-        run.block = _correlation_lengths(run, current, rough)
+        run.block = run.correlation_lengths(current, rough, [t for t, n in enumerate(run.trial_names) if n != run.static])
         pairs = _polish_pairs(run, rough)
         q_polish = np.concatenate([rough[run.trial_names[t]].q[[f]] for t, f in pairs])
         if options.holdout:
@@ -471,19 +483,6 @@ def _tie_undetermined(run, chosen, q_sub, theta):
     tracked = list(np.flatnonzero(run.weights > 0))
     run.set_parameters(_parameters(run.model, tracked, run.options, tuple(run.options.tied) + bodies))
     return run.start_theta(), bodies
-
-
-def _correlation_lengths(run, current, ik) -> dict:
-    """trial index -> how many frames apart its marker residuals stop being alike."""
-    out = {}
-    for t, name in enumerate(run.trial_names):
-        if name == run.static:
-            continue
-        residuals = current.marker_positions(ik[name].q) - run.measured[t]
-        residuals[:, run.weights == 0] = np.nan
-        residuals[ik[name].failed] = np.nan
-        out[t] = correlation_frames(residuals)
-    return out
 
 
 def _polish_pairs(run, rough) -> np.ndarray:

@@ -37,7 +37,7 @@ from ..progress import as_progress
 from .geometry import segment_length_jacobian, segment_lengths
 from .joint import joint_precision
 from .stage1 import posterior_covariance, prior_parts
-from .subsets import block_bootstrap, correlation_frames
+from .subsets import block_bootstrap
 
 __all__ = ["posterior_intervals", "bootstrap_intervals", "repeat_covariance", "trial_repeats", "pose_repeats"]
 
@@ -172,13 +172,7 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
     quantity's variance is the resamples' plus the prior's share of the posterior, at least the
     posterior's (or `covariance`'s, `repeat_covariance`; module docstring)."""
     rng = np.random.default_rng(run.options.seed + 7919)
-    blocks = {}
-    for t in np.unique(fitted[:, 0]):
-        name = run.trial_names[t]
-        residuals = current.marker_positions(ik[name].q) - run.measured[t]
-        residuals[:, run.weights == 0] = np.nan
-        residuals[ik[name].failed] = np.nan
-        blocks[int(t)] = correlation_frames(residuals)
+    blocks = run.correlation_lengths(current, ik, np.unique(fitted[:, 0]))
     samples = []
     report = as_progress(run.report)
     report.event(f"bootstrap: {run.options.bootstrap} resamples of the final geometric stage")
