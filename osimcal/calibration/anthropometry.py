@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import ConfigError
 from .geometry import segment_length_jacobian, segment_lengths
 from .identifiability import length_status
+from .parameters import mirror_name
 from .stage1 import FactorPrior
 
 __all__ = ["length_prior", "recognise", "LENGTH_RATIO", "RELATIVE_SD", "MODES"]
@@ -59,9 +60,9 @@ def recognise(length_name: str) -> str | None:
     return None
 
 
-def _side(name: str) -> str:
-    parent = name.split("->")[0].lower()
-    return "r" if re.search(r"(^r_)|(_r$)|right", parent) else "l" if re.search(r"(^l_)|(_l$)|left", parent) else ""
+def _bilateral(a: str, b: str) -> bool:
+    """Whether two lengths are one segment's left and right (their parents mirror each other)."""
+    return recognise(a) == recognise(b) and mirror_name(a.split("->")[0]) == b.split("->")[0]
 
 
 def _mean_ratio(segment: str, sex) -> float:
@@ -87,7 +88,7 @@ def length_prior(model, params, k_base, height, mode: str = "weak", sex=None):
     R = np.eye(len(names))
     for i, a in enumerate(names):
         for j, b in enumerate(names):
-            if i != j and recognise(a) == recognise(b) and {_side(a), _side(b)} == {"r", "l"}:
+            if i != j and _bilateral(a, b):
                 R[i, j] = BILATERAL_CORRELATION
     entries = {n: {"segment": recognise(n), "prior_mean_m": float(m), "prior_sd_m": float(s)} for n, m, s in zip(names, mean, sd)}
     if MODES[mode] is None:

@@ -22,9 +22,10 @@ AXES = "xyz"
 
 
 def mirror_name(name: str) -> str | None:
-    """The left/right counterpart of a body name (femur_r <-> femur_l, r_humerus <-> l_humerus)."""
-    for pattern, repl in ((r"_r$", "_l"), (r"_l$", "_r"), (r"^r_", "l_"), (r"^l_", "r_"),
-                          (r"_R$", "_L"), (r"_L$", "_R"), (r"^R", "L"), (r"^L", "R")):
+    """The left/right counterpart of a body name (femur_r <-> femur_l, r_humerus <-> l_humerus,
+    LeftThigh <-> RightThigh)."""
+    for pattern, repl in ((r"_r$", "_l"), (r"_l$", "_r"), (r"^r_", "l_"), (r"^l_", "r_"), (r"_R$", "_L"), (r"_L$", "_R"),
+                          (r"Left", "Right"), (r"Right", "Left"), (r"left", "right"), (r"right", "left"), (r"^R", "L"), (r"^L", "R")):
         if re.search(pattern, name):
             return re.sub(pattern, repl, name)
     return None

@@ -89,6 +89,7 @@ def test_parameters_ties(shared):
     assert sym.n_factors == 5  # pelvis, torso, and the femur, tibia+talus, calcn+toes pairs
     assert any("femur_r" in n and "femur_l" in n for n in sym.factor_names())
     assert mirror_name("femur_r") == "femur_l" and mirror_name("r_humerus") == "l_humerus" and mirror_name("pelvis") is None
+    assert mirror_name("RightThigh") == "LeftThigh" and mirror_name("upright_r") == "upright_l"
     only = build_parameters(model, tracked, uncertain={"R.ASIS": "xz"})
     assert [params.marker_names[m] + "xyz"[a] for m, a in only.displacements] == ["R.ASISx", "R.ASISz"]
 
