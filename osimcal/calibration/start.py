@@ -8,8 +8,9 @@ than `RESTART` from where the IK was solved, the IK is solved again from scratch
 and the fit repeated (a model far from the subject's size can put the poses in a wrong basin).
 
 The height-based factor (subject height / model height) is kept as a cross-check: when both are
-known and differ by more than `HEIGHT_MISMATCH`, a warning says so. A model height measured
-without meshes (from its markers and body origins) is flagged as such instead of being trusted.
+known and differ by more than health's tighter `HEIGHT_START_MISMATCH`, a warning says so. A model
+height measured without meshes (from its markers and body origins) is flagged as such instead of
+being trusted.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from . import lsq
 from ..errors import ConfigError
+from ..health import HEIGHT_START_MISMATCH
 from ..ik.run import MIN_MARKERS
 from ..model.types import GROUND
 from .calibrate import CalibrationOptions, Run, _targets_all, no_markers_error
@@ -26,11 +28,10 @@ from .parameters import build_parameters
 from .priors import marker_priors
 from .subsets import choose_frames
 
-__all__ = ["data_factor", "starting_factor", "START_FRAMES", "HEIGHT_MISMATCH"]
+__all__ = ["data_factor", "starting_factor", "START_FRAMES"]
 
 START_FRAMES = {"static": 3, "dynamic": 10}
 RESTART = 0.15
-HEIGHT_MISMATCH = 0.10
 START_BOUNDS = (0.4, 2.5)  # relative to the guess
 
 
@@ -94,7 +95,7 @@ def starting_factor(model, trials, static=None, weights=None, height=None, model
                      "with no height to cross-check it and no anthropometric prior")
     info.update(factor=factor, height_factor=by_height, model_height_m=model_height, model_height_from=measured_from,
                 model_height_rough=rough)
-    if by_height is not None and abs(factor / by_height - 1.0) > HEIGHT_MISMATCH:
+    if by_height is not None and abs(factor / by_height - 1.0) > HEIGHT_START_MISMATCH[0]:
         notes.append(f"the uniform factor fitted to the data ({factor:.3f}) and the one from the height ({by_height:.3f} = "
                      f"{height:.3f} m / {model_height:.3f} m model height, {measured_from}) differ by "
                      f"{100 * abs(factor / by_height - 1.0):.0f} %: the calibration starts from the data's; check the height "
