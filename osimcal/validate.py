@@ -312,7 +312,8 @@ CALIBRATION_OPTION_RULES = {
 
 def check_options(options, rules: dict = CALIBRATION_OPTION_RULES) -> None:
     """ConfigError naming the first option of `options` (a dataclass) outside its rule, a factor
-    bound pair that is not 0 < low <= 1 <= high <= 10, or a marker weight that is not finite >= 0."""
+    bound pair that is not 0 < low <= 1 <= high <= 10, a marker weight that is not finite >= 0, or
+    a marker-class prior SD that is not a positive number of metres for a known class."""
     for name, (integer, lo, hi, open_lo) in rules.items():
         if hasattr(options, name):
             number(getattr(options, name), f"option {name}", lo=lo, hi=hi, integer=integer, open_lo=open_lo)
@@ -327,3 +328,16 @@ def check_options(options, rules: dict = CALIBRATION_OPTION_RULES) -> None:
                               "(factors relative to the uniformly scaled model)")
     for marker, weight in (getattr(options, "weights", None) or {}).items():
         number(weight, f"weight of marker {marker}", lo=0.0, hi=1e12)
+    _check_class_sigma(getattr(options, "class_sigma", None))
+
+
+def _check_class_sigma(table) -> None:
+    """ConfigError for a marker-class prior SD (`CalibrationOptions.class_sigma`) of an unknown
+    class or that is not a positive finite number of metres."""
+    if not table:
+        return
+    from .calibration.priors import CLASSES  # noqa: PLC0415  (calibration imports this module)
+
+    for cls, sigma in table.items():
+        if cls not in CLASSES or not (isinstance(sigma, (int, float)) and sigma == sigma and 0 < sigma < float("inf")):
+            raise ConfigError(f"option class_sigma: '{cls}={sigma}': classes are {', '.join(CLASSES)}, each SD a positive number of metres")

@@ -55,11 +55,6 @@ def _with_model_files(options: CalibrationOptions, model) -> CalibrationOptions:
         sidecar = read_prior_sidecar(model.path, model.marker_names)
         if sidecar:
             overrides.append(("sidecar", sidecar, str(sidecar_path(model.path))))
-    from .priors import CLASSES
-
-    for cls, sigma in (options.class_sigma or {}).items():
-        if cls not in CLASSES or not (isinstance(sigma, (int, float)) and sigma == sigma and 0 < sigma < float("inf")):
-            raise ConfigError(f"option class_sigma: '{cls}={sigma}': classes are {', '.join(CLASSES)}, each SD a positive number of metres")
     for source, table, *where in options.marker_priors:
         label = where[0] if where else source
         overrides.append((source, {n: check_prior_entry(n, spec, label, model.marker_names) for n, spec in table.items()}, label))

@@ -118,3 +118,13 @@ def test_command_line_prior_reads_any_spelling_of_a_number(option, spec):
     from osimcal.cli import _parse_marker_prior
 
     assert _parse_marker_prior(option) == ("RKNE", spec)
+
+
+@pytest.mark.parametrize("table", [{"bone": 0.01}, {"landmark": -0.005}, {"tracking": float("nan")}, {"landmark": "5mm"}])
+def test_a_bad_class_sigma_is_refused_before_anything_runs(table):
+    from osimcal.calibration import CalibrationOptions
+    from osimcal.validate import check_options
+
+    with pytest.raises(ConfigError, match="class_sigma"):
+        check_options(CalibrationOptions(class_sigma=table))
+    check_options(CalibrationOptions(class_sigma={"landmark": 0.004, "tracking": 0.02}))
