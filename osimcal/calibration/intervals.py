@@ -97,8 +97,9 @@ def _table(run, theta, variance_of, status, estimate_of=None, mean_of=None):
 
 def pose_repeats(q, block: int, joint_coordinates) -> float:
     """How many times a trial's frames repeat their poses (>= 1): of its independent samples,
-    frames `block` apart (the residuals' correlation length), how many of the others each one's
-    pose is as close to as its neighbours in time are, on average.
+    frames `block` apart (the residuals' correlation length), how many (itself included) lie
+    within half the median step between neighbours in time of each one's pose, on average: the
+    trial's pose comes back there. A trial that holds one pose repeats it at every sample.
 
     Soft tissue moves with the pose: frames that come back to a pose (every stride of a walk)
     bring its skin artefact back, so they are not independent observations of the geometry, however
