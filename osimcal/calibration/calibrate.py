@@ -326,10 +326,11 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     say(f"IK of every frame of {len(run.trials)} trial(s) with the calibrated geometry")
     ik = _run_ik(current, run.trials, options.weights, initial=initial, tolerance=1e-6, report=report, label="final IK")
     final_error = _mean_error(ik.values())  # (raises when every frame failed)
+    loop_error = _calibration_frames_error(run, ik, chosen)  # on the frames iteration 0 measured the start on
     if initial is not None:
         history.append({"iteration": "polish", "mean_error_m": final_error, "criterion": None,
                         "factors": np.asarray(k).tolist(), "frames": int(pairs.shape[0]),
-                        "calibration_frames_error_m": _finite_or_none(_calibration_frames_error(run, ik, chosen))})
+                        "calibration_frames_error_m": _finite_or_none(loop_error)})
         say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * final_error:.2f} mm")
     q_fit = np.concatenate([ik[run.trial_names[t]].q[[f]] for t, f in pairs])
     final_problem = run.problem(pairs, q_fit)
@@ -339,7 +340,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     factors_weak = [w for w in weak if w.startswith("factor:")]
     if factors_weak:
         notes.append("segment factors the data and the priors barely determine (posterior SD above 5 %): " + ", ".join(factors_weak))
-    notes += _worse_than_start(history[0]["mean_error_m"], _calibration_frames_error(run, ik, chosen))
+    notes += _worse_than_start(history[0]["mean_error_m"], loop_error)
     status = length_status(model, run.params, options.tied, run.detected)
     precision = run.precision(final_problem, theta, q_fit)
     repeats = trial_repeats(run, ik, pairs)
