@@ -166,3 +166,11 @@ def test_each_motion_and_model_is_read_once_per_report(cross_outdir, tmp_path, m
     generic = [p for p in models if not str(p).endswith("_calibrated.osim")]
     assert len(generic) == 1, generic
     assert (out / "report.html").is_file()
+
+
+def test_every_table_a_report_writes_is_one_it_knows_to_replace(cross_outdir):
+    """A rewritten report deletes its own stale tables by TABLE_KEYS: every table it writes is there."""
+    from osimcal.report.write import TABLE_KEYS
+
+    written = {p.name[len("report_"):-len(".csv")] for p in cross_outdir.glob("report_*.csv")}
+    assert written and written <= set(TABLE_KEYS), written - set(TABLE_KEYS)
