@@ -206,7 +206,7 @@ class Run:
         """The geometric stage of (trial, frame) pairs at poses q (F, n), with the run's noise SDs
         (or `noise_sd` for every marker)."""
         targets = np.stack([self.measured[t][f] for t, f in pairs])
-        noise = noise_array(self.noise, self.noise_groups(pairs), self.weights) if noise_sd is None else noise_sd
+        noise = noise_array(self.noise, self.noise_groups(pairs)) if noise_sd is None else noise_sd
         return Stage1Problem(linear_geometry(self.model, q), targets, self.weights, self.k_base, self.params.tie_matrix(),
                              self.params.displacements, self.options.factor_bounds, self.options.max_displacement,
                              self.offset_sd(), noise, self.frame_weights(pairs), self.factor_priors())
@@ -222,7 +222,7 @@ class Run:
                     else stage1_leverage(problem, theta, int(free.sum())))
         groups = self.noise_groups(pairs)
         self.noise.update(estimate_noise(problem, theta, leverage, groups))
-        return dataclasses.replace(problem, noise_sd=noise_array(self.noise, groups, self.weights))
+        return dataclasses.replace(problem, noise_sd=noise_array(self.noise, groups))
 
     def noise_groups(self, pairs) -> np.ndarray:
         """(F, M) the noise group of each marker in each frame: its trial and prior class."""

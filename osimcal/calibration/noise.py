@@ -20,7 +20,8 @@ camera noise plus the skin's motion in a still pose, worth `PRIOR_DOF` observati
     s_g^2 = (rss_g + nu s_0^2) / (n_g - gamma_g + nu).
 
 A marker's SD is its group's over the square root of its weight (IK task weights are relative
-precisions); never below `NOISE_FLOOR`.
+precisions): the residual scale sqrt(omega w) / s_g of `stage1` applies the weight, so the SDs
+the problem holds are per unit weight, never below `NOISE_FLOOR`.
 """
 
 from __future__ import annotations
@@ -41,10 +42,10 @@ PRIOR_DOF = 5.0
 """Observations the noise prior is worth in each group's estimate."""
 
 
-def noise_array(table: dict, groups: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """(F, M) SDs (m) from {group label: SD per unit weight} and the (F, M) labels."""
+def noise_array(table: dict, groups: np.ndarray) -> np.ndarray:
+    """(F, M) SDs per unit weight (m) from {group label: SD per unit weight} and the (F, M) labels."""
     unit = np.vectorize(lambda g: table.get(int(g), DEFAULT_NOISE), otypes=[float])(groups) if groups.size else np.zeros(groups.shape)
-    return np.maximum(unit / np.sqrt(np.maximum(weights, 1e-300))[None, :], NOISE_FLOOR)
+    return np.maximum(unit, NOISE_FLOOR)
 
 
 def estimate_noise(problem, theta, leverage: np.ndarray, groups: np.ndarray) -> dict:

@@ -53,7 +53,7 @@ class Stage1Problem:
     weights (M,) marker weights (0 for untracked); k_base (B,) factors the parameters multiply;
     T (3B, P) tie matrix (row 3b + a: body b's factor on axis a); displacements (D, 2); bounds
     of kappa, and of each displacement (m); offset_sd (D,) prior SD of each displacement (m, in
-    the generic body frame); noise_sd marker noise SD (m): one, or (F, M); frame_weights (F,) omega_f, or None
+    the generic body frame); noise_sd marker noise SD per unit weight (m): one, or (F, M); frame_weights (F,) omega_f, or None
     (all 1); factor_prior: FactorPrior or None."""
 
     geometry: LinearGeometry
