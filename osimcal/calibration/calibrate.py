@@ -294,7 +294,6 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     start : how the uniform factor was found (kept in the result).
     """
     from .holdout import out_of_sample
-    from .intervals import bootstrap_intervals, posterior_intervals, repeat_covariance, trial_repeats
 
     report = as_progress(progress)
     say = report.event
@@ -342,13 +341,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
         notes.append("segment factors the data and the priors barely determine (posterior SD above 5 %): " + ", ".join(factors_weak))
     notes += _worse_than_start(history[0]["mean_error_m"], loop_error)
     status = length_status(model, run.params, options.tied, run.detected)
-    precision = run.precision(final_problem, theta, q_fit)
-    repeats = trial_repeats(run, ik, pairs)
-    covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats)
-    intervals = posterior_intervals(run, theta, precision, status, covariance)
-    if options.bootstrap:
-        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance)
-    intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
+    intervals = _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status)
     lengths = segment_lengths(model, k)
     anthropometry = _z_scores(run.anthropometry, lengths)
     for n in notes:
@@ -358,6 +351,27 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used, lengths,
                              segment_lengths(model, run.k_base), intervals, weak, notes, converged, run.priors, table,
                              holdout, anthropometry, start or {}, run.noise_table())
+
+
+def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -> dict:
+    """The intervals of the final geometry (`osimcal.calibration.intervals`): the posterior with
+    poses that repeat counted once, plus the skin that follows the pose (`osimcal.calibration.skin`),
+    with the bootstrap's resamples when asked for."""
+    from .intervals import bootstrap_intervals, posterior_intervals, repeat_covariance, trial_repeats
+    from .skin import skin_covariance
+
+    precision = run.precision(final_problem, theta, q_fit)
+    repeats = trial_repeats(run, ik, pairs)
+    dynamic = np.array([run.trial_names[t] != run.static for t in pairs[:, 0]])
+    skin, skin_summary = skin_covariance(final_problem, theta, run.model, q_fit, free=run.coordinate_bounds()[0], dynamic=dynamic)
+    covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats) + skin
+    intervals = posterior_intervals(run, theta, precision, status, covariance)
+    if run.options.bootstrap:
+        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance, skin)
+    intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
+    intervals["skin"] = skin_summary
+    intervals["method"] += f", and the skin that follows the pose ({100 * skin_summary['pose_share']:.0f} % of the marker noise)"
+    return intervals
 
 
 def _prepare(model, trials, static, uniform_factor, options, height=None):

@@ -22,6 +22,11 @@ trial's information once per pose it holds (`pose_repeats`, `repeat_covariance`:
 + P) C); this is the posterior the bootstrap is compared with too, whose resamples of one trial
 carry the same strides.
 
+Soft tissue that follows the pose also biases the estimate, the same way in every resample: the
+part of it the geometry absorbs leaves no residual (`osimcal.calibration.skin`). Its covariance,
+from the share of the noise that follows the angles, is added to the posterior's and to the
+resamples' (`bootstrap_intervals`' `skin`).
+
 A length that is not measured (it follows another segment's factor, `identifiability`) gets no
 interval. Every interval is the estimate +- 1.96 SD.
 """
@@ -167,11 +172,12 @@ def _resample_pairs(run, fitted, blocks, rng):
     return np.concatenate(pairs)
 
 
-def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem, covariance=None) -> dict:
+def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem, covariance=None, skin=None) -> dict:
     """The final geometric stage re-solved on `run.options.bootstrap` resamples of the frames it
     was fitted on (`fitted`, (trial, frame) pairs), from the converged coordinates: each
-    quantity's variance is the resamples' plus the prior's share of the posterior, at least the
-    posterior's (or `covariance`'s, `repeat_covariance`; module docstring)."""
+    quantity's variance is the resamples' plus the prior's share of the posterior and the skin's
+    (`skin`, (n, n), `osimcal.calibration.skin`), at least the posterior's (or `covariance`'s,
+    `repeat_covariance` + the skin's; module docstring)."""
     rng = np.random.default_rng(run.options.seed + 7919)
     blocks = run.correlation_lengths(current, ik, np.unique(fitted[:, 0]))
     samples = []
@@ -192,7 +198,7 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
         report.step("bootstrap", b + 1, run.options.bootstrap)
     samples = np.array(samples)
     C = posterior_covariance(precision)
-    bias = C @ _prior_precision(final_problem, theta) @ C
+    bias = C @ _prior_precision(final_problem, theta) @ C + (0.0 if skin is None else skin)
     values = _resampled_values(run, samples)
     floor = C if covariance is None else covariance
 

@@ -25,7 +25,7 @@ from ..kinematics.forward import apply_couplers
 from .geometry import linear_geometry, scaled_model
 from .stage1 import Stage1Problem, _mask, marker_parameter_jacobian, marker_parameter_parts, posterior_covariance, prior_parts
 
-__all__ = ["solve_joint", "joint_precision", "joint_leverage"]
+__all__ = ["solve_joint", "joint_precision", "joint_leverage", "scaled_jacobians"]
 
 
 @dataclass(frozen=True)
@@ -155,6 +155,21 @@ def joint_precision(problem: Stage1Problem, theta, model, q, *, free) -> np.ndar
     return _precision_of(problem, model, _state_at(problem, theta, model, q), np.flatnonzero(free))
 
 
+def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free):
+    """The joint problem's parts at (theta, q), in scaled residual units: the state, J_t (F, 3M, n_t)
+    and J_q (F, 3M, n_q) the residuals' Jacobians in the geometry and the free coordinates,
+    A_inv (F, n_q, n_q) each frame's inverse pose Hessian and C (n_t, n_t) the posterior covariance
+    of theta, poses marginalised."""
+    cols = np.flatnonzero(free)
+    s = _state_at(problem, theta, model, q)
+    F, M = s.present.shape
+    J_t = marker_parameter_jacobian(s.theta, s.prob, s.present, s.sw).reshape(F, 3 * M, -1)
+    _, J_q = scaled_model(model, s.k, s.d).marker_jacobian(s.q)
+    J_q = (J_q[..., cols] * (s.sw * s.present)[..., None, None]).reshape(F, 3 * M, -1)
+    A_inv = np.linalg.inv(np.swapaxes(J_q, 1, 2) @ J_q + 1e-9 * np.eye(cols.size))
+    return s, J_t, J_q, A_inv, posterior_covariance(_precision_of(problem, model, s, cols))
+
+
 def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:
     """(F, M) the leverage of each marker's residuals (summed over its axes) in the joint problem
     at (theta, q): the diagonal of its Gauss-Newton hat matrix, the frame's own pose's part
@@ -163,15 +178,9 @@ def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarr
     observation (`frame_weights`) has a pose that counts as omega of one too: its pose part is
     scaled by omega. The leverages sum to the effective number of parameters the data determine
     (`osimcal.calibration.noise`)."""
-    cols = np.flatnonzero(free)
-    s = _state_at(problem, theta, model, q)
+    s, J_t, J_q, A_inv, C = scaled_jacobians(problem, theta, model, q, free=free)
     F, M = s.present.shape
-    J_t = marker_parameter_jacobian(s.theta, s.prob, s.present, s.sw).reshape(F, 3 * M, -1)
-    _, J_q = scaled_model(model, s.k, s.d).marker_jacobian(s.q)
-    J_q = (J_q[..., cols] * (s.sw * s.present)[..., None, None]).reshape(F, 3 * M, -1)
-    A_inv = np.linalg.inv(np.swapaxes(J_q, 1, 2) @ J_q + 1e-9 * np.eye(cols.size))
     K = J_t - J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ J_t))
-    C = posterior_covariance(_precision_of(problem, model, s, cols))
     omega = np.ones(F) if problem.frame_weights is None else problem.frame_weights
     h = omega[:, None] * ((J_q @ A_inv) * J_q).sum(axis=2) + ((K @ C) * K).sum(axis=2)
     return h.reshape(F, M, 3).sum(axis=2)
