@@ -363,7 +363,8 @@ def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -
     precision = run.precision(final_problem, theta, q_fit)
     repeats = trial_repeats(run, ik, pairs)
     dynamic = np.array([run.trial_names[t] != run.static for t in pairs[:, 0]])
-    skin, skin_summary = skin_covariance(final_problem, theta, run.model, q_fit, free=run.coordinate_bounds()[0], dynamic=dynamic)
+    skin, skin_summary = skin_covariance(final_problem, theta, run.model, q_fit, free=run.coordinate_bounds()[0], dynamic=dynamic,
+                                         precision=precision)
     covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats) + skin
     intervals = posterior_intervals(run, theta, precision, status, covariance)
     if run.options.bootstrap:

@@ -155,11 +155,11 @@ def joint_precision(problem: Stage1Problem, theta, model, q, *, free) -> np.ndar
     return _precision_of(problem, model, _state_at(problem, theta, model, q), np.flatnonzero(free))
 
 
-def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free):
+def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free, precision=None):
     """The joint problem's parts at (theta, q), in scaled residual units: the state, J_t (F, 3M, n_t)
     and J_q (F, 3M, n_q) the residuals' Jacobians in the geometry and the free coordinates,
     A_inv (F, n_q, n_q) each frame's inverse pose Hessian and C (n_t, n_t) the posterior covariance
-    of theta, poses marginalised."""
+    of theta, poses marginalised (the inverse of `precision` when given: `joint_precision`'s)."""
     cols = np.flatnonzero(free)
     s = _state_at(problem, theta, model, q)
     F, M = s.present.shape
@@ -167,7 +167,8 @@ def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free):
     _, J_q = scaled_model(model, s.k, s.d).marker_jacobian(s.q)
     J_q = (J_q[..., cols] * (s.sw * s.present)[..., None, None]).reshape(F, 3 * M, -1)
     A_inv = np.linalg.inv(np.swapaxes(J_q, 1, 2) @ J_q + 1e-9 * np.eye(cols.size))
-    return s, J_t, J_q, A_inv, posterior_covariance(_precision_of(problem, model, s, cols))
+    S = _precision_of(problem, model, s, cols) if precision is None else precision
+    return s, J_t, J_q, A_inv, posterior_covariance(S)
 
 
 def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:

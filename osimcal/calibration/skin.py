@@ -11,21 +11,24 @@ as a random effect, in marker m's segment frame (rotation R_fm at frame f):
     e_fm = R_fm [ sum_k a_mk z_fk + c_m [f is a motion frame] ],    a_mk, c_m ~ N(0, tau^2 s_m^2 I_3),
 
 z_fk = (q_fk - qbar_k) / (rms_k sqrt(K_m)) the K_m moving rotational coordinates of the joints next
-to the segment (`adjacent_coordinates`), centred on the fitted frames' mean pose and scaled to unit
+to the segment (independent ones: a coupled coordinate follows them) (`adjacent_coordinates`), centred on the fitted frames' mean pose and scaled to unit
 RMS over the marker's motion frames, so that tau^2 is the share of the marker's noise variance
 s_m^2 (its SD in the motion trials) that follows the pose; c_m is where the skin sits on average
 over the motion against where it sits in the static pose, a different pose (a static trial only).
 
 tau^2 comes from the residuals r, by moments. The artefact the fit cannot absorb shows as residuals
 that follow the basis B above (in the residuals' scaled units): r = (I - H)(B a + n), H the joint
-problem's hat matrix (poses and geometry). With G = B^T (I - H) B, noise of variance sigma^2 per
-independent observation (frames that share one, `frame_weights`, count once: the basis is smooth
-over them) and nu the residuals' degrees of freedom,
+problem's hat matrix (poses and geometry; the poses given are the final IK's, so each frame's
+residuals are first re-fitted by its pose to the MAP weighting). With G = B^T (I - H) B,
+G_2 = B^T (I - H)^2 B = G - V^T C P C V (H is not idempotent: P the prior's precision), noise of
+variance sigma^2 per independent observation (frames that share one, `frame_weights`, count once:
+the basis is smooth over them) and nu the residuals' degrees of freedom,
 
-    E |B^T r|^2 = tau^2 tr(G^2) + sigma^2 tr(G),    E |r|^2 = tau^2 tr(G) + sigma^2 nu.
+    E |B^T r|^2 = tau^2 tr(G^2) + sigma^2 tr(G_2),    E |r|^2 = tau^2 tr(G_2) + sigma^2 nu.
 
-The estimate moves by -C K^T B a with the artefact (K the pose-eliminated Jacobian, C the
-posterior covariance), so the skin adds tau^2 C V V^T C, V = K^T B, to the geometry's covariance.
+The estimate moves by C K^T B a with skin B a added to the measured markers (K the
+pose-eliminated Jacobian, C the posterior covariance), so the skin adds tau^2 C V V^T C,
+V = K^T B, to the geometry's covariance.
 """
 
 from __future__ import annotations
@@ -36,14 +39,17 @@ from ..kinematics.forward import kinematic_state
 from ..model.types import GROUND
 from .geometry import scaled_model
 from .joint import scaled_jacobians
+from .stage1 import prior_parts
 
 __all__ = ["adjacent_coordinates", "skin_covariance"]
 
 
 def adjacent_coordinates(model) -> list[np.ndarray]:
-    """Per body, the rotational, unlocked coordinates of the joints next to it: its own joint's
-    (unless it hangs from the ground: those place the model in the lab) and its children's."""
-    rotational = [c.motion_type == "rotational" and not c.locked for c in model.coordinates]
+    """Per body, the rotational, unlocked, independent coordinates of the joints next to it: its own
+    joint's (unless it hangs from the ground: those place the model in the lab) and its children's."""
+    rotational = np.zeros(len(model.coordinates), dtype=bool)
+    rotational[model.independent] = True
+    rotational &= [c.motion_type == "rotational" and not c.locked for c in model.coordinates]
     out = []
     for b in range(len(model.bodies)):
         joints = [j for j in model.joints if (j.child == b and j.parent != GROUND) or j.parent == b]
@@ -83,9 +89,12 @@ def _basis(model, problem, s, q, dynamic):
 
 
 def _moments(s, J_t, J_q, A_inv, C, markers, b, omega):
-    """(G (J, J), V (n_t, J), B^T r (J,), |r|^2, nu): the pieces of the module docstring."""
+    """(G (J, J), V (n_t, J), B^T r (J,), |r|^2, nu): the pieces of the module docstring, r the
+    residuals with each frame's pose re-fitted (r - J_q A^-1 J_q^T r)."""
     F, M = s.present.shape
-    J_t4, J_q4, r = J_t.reshape(F, M, 3, -1), J_q.reshape(F, M, 3, -1), s.r
+    r = s.r.reshape(F, 3 * M)
+    r = (r - (J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ r[..., None])))[..., 0]).reshape(F, M, 3)
+    J_t4, J_q4 = J_t.reshape(F, M, 3, -1), J_q.reshape(F, M, 3, -1)
     n_b = markers.size
     JqB, JtB = np.zeros((F, J_q.shape[2], n_b)), np.zeros((J_t.shape[2], n_b))
     BtB, Btr = np.zeros((n_b, n_b)), np.zeros(n_b)
@@ -104,20 +113,23 @@ def _moments(s, J_t, J_q, A_inv, C, markers, b, omega):
     return G, V, Btr, float((r**2).sum()), float(nu)
 
 
-def skin_covariance(problem, theta, model, q, *, free, dynamic) -> tuple[np.ndarray, dict]:
-    """((n_t, n_t) the covariance the pose-following skin adds to theta's, a summary) at the joint
-    problem's optimum (theta, q (F, n_coordinates)); dynamic : (F,) which frames are of motion
-    trials (the artefact's size is measured on theirs). No motion frame: zero."""
-    s, J_t, J_q, A_inv, C = scaled_jacobians(problem, theta, model, q, free=free)
+def skin_covariance(problem, theta, model, q, *, free, dynamic, precision=None) -> tuple[np.ndarray, dict]:
+    """((n_t, n_t) the covariance the pose-following skin adds to theta's, a summary) at the
+    geometry theta and poses q (F, n_coordinates); dynamic : (F,) which frames are of motion trials
+    (the artefact's size is measured on theirs); precision : `joint_precision` there, if known.
+    No motion frame: zero."""
+    s, J_t, J_q, A_inv, C = scaled_jacobians(problem, theta, model, q, free=free, precision=precision)
     markers, b = _basis(model, problem, s, q, np.asarray(dynamic, dtype=bool))
     n_t = J_t.shape[2]
     if markers.size == 0:
         return np.zeros((n_t, n_t)), {"pose_share": 0.0, "absorbed_share": None, "columns": 0}
     omega = np.ones(len(q)) if problem.frame_weights is None else problem.frame_weights
     G, V, Btr, rr, nu = _moments(s, J_t, J_q, A_inv, C, markers, b, omega)
-    trG, trG2 = float(np.trace(G)), float((G * G).sum())
-    det = trG2 * nu - trG**2
-    tau2 = max((float(Btr @ Btr) * nu - trG * rr) / det, 0.0) if det > 0 else 0.0
     CV = C @ V
+    J_prior = prior_parts(np.asarray(theta, dtype=float), problem)[1]
+    trG, trG2 = float(np.trace(G)), float((G * G).sum())
+    trG_2 = trG - float(((J_prior @ CV) ** 2).sum())  # tr(G_2) = tr G - tr(V^T C P C V), P = J_prior^T J_prior
+    det = trG2 * nu - trG_2**2
+    tau2 = max((float(Btr @ Btr) * nu - trG_2 * rr) / det, 0.0) if det > 0 else 0.0
     summary = {"pose_share": tau2, "absorbed_share": 1.0 - trG / max(float((b**2).sum()), 1e-300), "columns": int(markers.size)}
     return tau2 * (CV @ CV.T), summary

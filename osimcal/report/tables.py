@@ -117,7 +117,8 @@ def lengths_table(results, lengths, compare: dict | None = None, references: dic
     note += (" The uniform start is the generic model scaled by height (the calibration's first model)." if one else
              " σn = SD/mean across calibrations (SD with n-1).")
     if intervals:
-        note += " 95 % interval: the bootstrap's (or the calibration's posterior) from calibration.json."
+        note += (" 95 % interval: the calibration's (calibration.json, uncertainty.method): the posterior, or the bootstrap's"
+                 " if it ran, widened by the marker noise's share that follows the pose (uncertainty.skin).")
     if compare:
         note += " εn = mean over calibrations of |L − L_ref| / L_ref."
     if excluded:

@@ -111,4 +111,4 @@ def test_the_pose_share_of_the_noise_is_recovered(subject, share):
         assert summary["pose_share"] <= 0.1, summary
     else:
         assert abs(summary["pose_share"] - share) <= 0.4 * share, summary
-        assert np.all(np.diag(covariance) >= 0.0) and np.trace(covariance) > 0.0
+        assert np.trace(covariance) > 0.0

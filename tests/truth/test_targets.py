@@ -18,7 +18,6 @@ NAMES = list(CASES)
 NOT_YET = {
     ("against_opensim", "gait2392"): "1.13 mm against OpenSim's 2.05 mm, 0.55x (5.14 mm)",
     ("moved", "lai2017"): "6.3 mm median (8.4 mm)",
-    ("coverage", "lai2017"): "88 % (15/17) (35 %)",
     ("noiseless", "gait2392"): "tibia_r->talus_r 0.54 mm (calcn->toes 3.6 mm, pelvis 3.1 mm)",
     ("noiseless", "lai2017"): "calcn_r->toes_r 0.85 mm (calcn->toes 4.4 mm)",
 }
