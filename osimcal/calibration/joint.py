@@ -25,7 +25,7 @@ from ..kinematics.forward import apply_couplers
 from .geometry import linear_geometry, scaled_model
 from .stage1 import Stage1Problem, _mask, marker_parameter_jacobian, marker_parameter_parts, posterior_covariance, prior_parts
 
-__all__ = ["solve_joint", "joint_precision", "joint_leverage", "scaled_jacobians"]
+__all__ = ["solve_joint", "joint_precision", "joint_leverage", "residual_leverages", "scaled_jacobians"]
 
 
 @dataclass(frozen=True)
@@ -173,15 +173,19 @@ def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free, precision
 
 def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:
     """(F, M) the leverage of each marker's residuals (summed over its axes) in the joint problem
-    at (theta, q): the diagonal of its Gauss-Newton hat matrix, the frame's own pose's part
-    (J_q A^-1 J_q^T) plus the geometry's once the pose is eliminated (K C K^T, K = J_t - J_q A^-1 B,
-    C the posterior covariance of theta). A frame that counts as omega of an independent
-    observation (`frame_weights`) has a pose that counts as omega of one too: its pose part is
-    scaled by omega. The leverages sum to the effective number of parameters the data determine
-    (`osimcal.calibration.noise`)."""
+    at (theta, q) (`residual_leverages`). The leverages sum to the effective number of parameters
+    the data determine (`osimcal.calibration.noise`)."""
     s, J_t, J_q, A_inv, C = scaled_jacobians(problem, theta, model, q, free=free)
     F, M = s.present.shape
-    K = J_t - J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ J_t))
     omega = np.ones(F) if problem.frame_weights is None else problem.frame_weights
-    h = omega[:, None] * ((J_q @ A_inv) * J_q).sum(axis=2) + ((K @ C) * K).sum(axis=2)
-    return h.reshape(F, M, 3).sum(axis=2)
+    return residual_leverages(J_t, J_q, A_inv, C, omega).reshape(F, M, 3).sum(axis=2)
+
+
+def residual_leverages(J_t, J_q, A_inv, C, omega) -> np.ndarray:
+    """(F, 3M) the diagonal of the joint problem's Gauss-Newton hat matrix, from
+    `scaled_jacobians`' parts: the frame's own pose's part (J_q A^-1 J_q^T) plus the geometry's once
+    the pose is eliminated (K C K^T, K = J_t - J_q A^-1 J_q^T J_t). A frame that counts as omega
+    (F,) of an independent observation (`frame_weights`) has a pose that counts as omega of one
+    too: its pose part is scaled by omega."""
+    K = J_t - J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ J_t))
+    return omega[:, None] * ((J_q @ A_inv) * J_q).sum(axis=2) + ((K @ C) * K).sum(axis=2)

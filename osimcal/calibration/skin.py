@@ -10,11 +10,12 @@ as a random effect, in marker m's segment frame (rotation R_fm at frame f):
 
     e_fm = R_fm [ sum_k a_mk z_fk + c_m [f is a motion frame] ],    a_mk, c_m ~ N(0, tau^2 s_m^2 I_3),
 
-z_fk = (q_fk - qbar_k) / (rms_k sqrt(K_m)) the K_m moving rotational coordinates of the joints next
-to the segment (independent ones: a coupled coordinate follows them) (`adjacent_coordinates`), centred on the fitted frames' mean pose and scaled to unit
-RMS over the marker's motion frames, so that tau^2 is the share of the marker's noise variance
-s_m^2 (its SD in the motion trials) that follows the pose; c_m is where the skin sits on average
-over the motion against where it sits in the static pose, a different pose (a static trial only).
+z_fk = (q_fk - qbar_k) / (rms_k sqrt(K_m)) over the K_m moving, independent rotational coordinates
+of the joints next to the segment (`adjacent_coordinates`), centred on the fitted frames' mean pose
+and scaled to unit RMS over the marker's motion frames, so that tau^2 is the share of the marker's
+noise variance s_m^2 (its SD in the motion trials) that follows the pose; c_m is where the skin
+sits on average over the motion against where it sits in the static pose, a different pose (with
+a static trial only).
 
 tau^2 comes from the residuals r, by moments. The artefact the fit cannot absorb shows as residuals
 that follow the basis B above (in the residuals' scaled units): r = (I - H)(B a + n), H the joint
@@ -38,7 +39,7 @@ import numpy as np
 from ..kinematics.forward import kinematic_state
 from ..model.types import GROUND
 from .geometry import scaled_model
-from .joint import scaled_jacobians
+from .joint import residual_leverages, scaled_jacobians
 from .stage1 import prior_parts
 
 __all__ = ["adjacent_coordinates", "skin_covariance"]
@@ -107,9 +108,7 @@ def _moments(s, J_t, J_q, A_inv, C, markers, b, omega):
     W = A_inv @ JqB  # (F, n_q, J)
     V = JtB - np.einsum("fxq,fxt,fqj->tj", J_q, J_t, W, optimize=True)
     G = BtB - np.einsum("fqj,fqk->jk", JqB, W, optimize=True) - V.T @ C @ V
-    K = J_t - J_q @ (A_inv @ (np.swapaxes(J_q, 1, 2) @ J_t))
-    leverage = omega[:, None] * ((J_q @ A_inv) * J_q).sum(axis=2) + ((K @ C) * K).sum(axis=2)
-    nu = 3.0 * (omega[:, None] * s.present).sum() - leverage.sum()
+    nu = 3.0 * (omega[:, None] * s.present).sum() - residual_leverages(J_t, J_q, A_inv, C, omega).sum()
     return G, V, Btr, float((r**2).sum()), float(nu)
 
 
