@@ -156,7 +156,7 @@ def posterior_intervals(run, theta, precision, status, covariance=None) -> dict:
     `covariance` (`repeat_covariance`) when given."""
     C = posterior_covariance(precision) if covariance is None else covariance
     table = _table(run, theta, lambda row, key: float(row @ C @ row), status)
-    return dict(table, method="posterior" if covariance is None else "posterior, poses that repeat counted once", resamples=0)
+    return dict(table, method="the posterior" if covariance is None else "the posterior, poses that repeat counted once", resamples=0)
 
 
 def _resample_pairs(run, fitted, blocks, rng):

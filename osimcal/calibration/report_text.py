@@ -40,8 +40,9 @@ def format_result(result, truth_lengths: dict | None = None) -> str:
     generic = segment_lengths(result.generic)
     lines.append(f"segment lengths, joint centre to joint centre (generic: the model as given; uniform: scaled by "
                  f"{result.uniform_factor:.4f}, the start; 95 % intervals "
-                 + (f"from {result.uncertainty.get('method', 'the bootstrap')}" if result.uncertainty.get("resamples")
-                    else "from the posterior; to add resampling, run with --bootstrap 20 (setup files: <bootstrap>)") + "):")
+                 + f"from {result.uncertainty.get('method', 'the posterior')}"
+                 + ("" if result.uncertainty.get("resamples") else "; to add resampling, run with --bootstrap 20 (setup files: <bootstrap>)")
+                 + "):")
     for name, value in result.lengths.items():
         text = (f"  {name:<26} {1000 * value:7.1f} mm  (generic {1000 * generic[name]:.1f}, "
                 f"uniform {1000 * result.generic_lengths[name]:.1f})")
