@@ -35,10 +35,17 @@ def _fmt(values) -> str:
     return " ".join(repr(float(v)) for v in values)
 
 
+def _location_in(X_B_F, in_body) -> np.ndarray:
+    """(3,) a point given in a body's frame, in its offset frame F (pose X_B_F in the body)."""
+    return X_B_F[:3, :3].T @ (np.asarray(in_body) - X_B_F[:3, 3])
+
+
 def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_mass_distribution: bool = True):
     """The calibrated model with its XML document: the generic model scaled by OpenSim's rules
     with each segment's factor on its three axes, then the markers moved to their calibrated
-    locations. Its kinematics are checked against the calibration's own (1e-9 m)."""
+    locations in their bodies, written in their frames as OpenSim's rules scaled those (an offset
+    frame on a rotated offset frame is scaled in its parent's axes, not the body's). Its kinematics
+    are checked against the calibration's own (1e-9 m)."""
     from ..scaling.rules import scale_model
 
     generic = result.generic
@@ -46,7 +53,7 @@ def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_
     scaled = scale_model(generic, factors, mass=mass, preserve_mass_distribution=preserve_mass_distribution)
     tree = scaled.document
     model_el = model_element(tree)
-    locations = {m.name: m.location for m in result.model.markers}
+    locations = {m.name: _location_in(scaled.frames[m.frame].X_B_F, m.location_in_body) for m in result.model.markers}
     for marker in elements(child(child(model_el, "MarkerSet"), "objects")):
         name = marker.get("name")
         if name in locations:
