@@ -32,7 +32,8 @@ from ..kinematics.forward import kinematic_state, winging_rotation
 from ..model.functions import LinearFunction, MultiplierFunction
 from ..model.types import GROUND, Frame, Marker, readonly
 
-__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis"]
+__all__ = ["scaled_model", "LinearGeometry", "linear_geometry", "segment_lengths", "segment_length_jacobian", "per_axis",
+           "location_in_frame"]
 
 
 def _is_dof(function) -> bool:
@@ -96,6 +97,11 @@ def _scaled_shape(joint, s_parent, s_child) -> dict:
     return out
 
 
+def location_in_frame(X_B_F, in_body) -> np.ndarray:
+    """(3,) a point given in a body's frame (m), in its offset frame F (pose X_B_F in the body)."""
+    return X_B_F[:3, :3].T @ (np.asarray(in_body) - X_B_F[:3, 3])
+
+
 def scaled_model(model, k, d=None):
     """The model with segment factors k ((B,) or (B, 3)) and marker displacements d (M, 3).
 
@@ -121,8 +127,7 @@ def scaled_model(model, k, d=None):
     markers = []
     for i, m in enumerate(model.markers):
         in_body = factor(m.body) * (m.location_in_body + (0.0 if d is None else d[i]))
-        X = frames[m.frame].X_B_F
-        location = X[:3, :3].T @ (in_body - X[:3, 3])
+        location = location_in_frame(frames[m.frame].X_B_F, in_body)
         markers.append(Marker(m.name, m.frame, m.body, readonly(location), readonly(in_body), m.fixed, m.line))
     bodies = tuple(dataclasses.replace(b, mass_center=readonly(factor(i) * b.mass_center)) for i, b in enumerate(model.bodies))
     return dataclasses.replace(model, joints=tuple(joints), markers=tuple(markers), frames=frames, bodies=bodies,

@@ -20,7 +20,7 @@ from ..model.parse import model_element, model_from_tree
 from ..model.xmlutil import child, elements
 from ..model.write import write_model
 from .calibrate import CalibrationResult
-from .geometry import segment_lengths
+from .geometry import location_in_frame, segment_lengths
 
 __all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
 
@@ -33,11 +33,6 @@ def _factor(value):
 
 def _fmt(values) -> str:
     return " ".join(repr(float(v)) for v in values)
-
-
-def _location_in(X_B_F, in_body) -> np.ndarray:
-    """(3,) a point given in a body's frame, in its offset frame F (pose X_B_F in the body)."""
-    return X_B_F[:3, :3].T @ (np.asarray(in_body) - X_B_F[:3, 3])
 
 
 def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_mass_distribution: bool = True):
@@ -53,7 +48,7 @@ def calibrated_document_model(result: CalibrationResult, *, mass=None, preserve_
     scaled = scale_model(generic, factors, mass=mass, preserve_mass_distribution=preserve_mass_distribution)
     tree = scaled.document
     model_el = model_element(tree)
-    locations = {m.name: _location_in(scaled.frames[m.frame].X_B_F, m.location_in_body) for m in result.model.markers}
+    locations = {m.name: location_in_frame(scaled.frames[m.frame].X_B_F, m.location_in_body) for m in result.model.markers}
     for marker in elements(child(child(model_el, "MarkerSet"), "objects")):
         name = marker.get("name")
         if name in locations:
