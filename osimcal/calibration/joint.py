@@ -86,14 +86,18 @@ def _normal_equations(model, s: _State, cols, moved_by):
     return H_tt, g_t, H_qq, H_qt, g_q
 
 
-def _schur(system, lam):
+def _schur(system, lam, hold=None):
     """The damped Schur complement S, right-hand side b of the geometry step, and the pose
-    blocks' solves (F, n_q, n_t + 1) to recover the pose steps."""
+    blocks' solves (F, n_q, n_t + 1) to recover the pose steps. hold (F, n_q): pose coordinates
+    kept where they are (their step is 0; None: none)."""
     H_tt, g_t, H_qq, H_qt, g_q = system
     n_t, n_q = H_tt.shape[0], H_qq.shape[1]
     rhs = np.concatenate([H_qt, g_q[..., None]], axis=2)
     diag_qq = np.einsum("fii->fi", H_qq)
     A_qq = H_qq + (lam * diag_qq + 1e-9)[:, :, None] * np.eye(n_q)
+    if hold is not None:
+        A_qq = np.where(hold[:, :, None] | hold[:, None, :], 0.0, A_qq) + hold[:, :, None] * np.eye(n_q)
+        rhs = np.where(hold[..., None], 0.0, rhs)
     inv_qt = np.linalg.inv(A_qq) @ rhs  # (F, n_q, n_t + 1); faster than solve with this many right-hand sides
     S = H_tt + lam * np.diag(np.diag(H_tt) + 1e-12) - H_qt.reshape(-1, n_t).T @ inv_qt[..., :n_t].reshape(-1, n_t)
     b = -g_t + H_qt.reshape(-1, n_t).T @ inv_qt[..., n_t].reshape(-1)
@@ -126,7 +130,7 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
     start = _state(problem, model, np.clip(np.array(theta0, dtype=float), lo_t, hi_t), np.array(q0[:, ind], dtype=float), ind, base)
 
     def step(s, system, lam):
-        S, b, inv_qt = _schur(system, lam)
+        S, b, inv_qt = _schur(system, lam, _held(s.u[:, cols], system[4], lo_q, hi_q))
         step_t = lsq.bounded_step(S, b, s.theta, lo_t, hi_t)
         step_q = -(inv_qt[..., n_t] + inv_qt[..., :n_t] @ step_t)
         theta = np.clip(s.theta + step_t, lo_t, hi_t)
@@ -137,6 +141,13 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
 
     state, iterations = lsq.minimise(start, lambda s: _normal_equations(model, s, cols, moved_by), step, settings, progress)
     return state.theta, state.q, {"cost": state.cost, "iterations": iterations}
+
+
+def _held(u, g_q, lo, hi) -> np.ndarray:
+    """(F, n_q) the pose coordinates on a bound whose gradient g_q (F, n_q) pushes them out:
+    held there for the step (projected Levenberg-Marquardt, as the IK's), released as soon as it
+    points inside. Clipping their free step instead spoils every other step of the frame."""
+    return ((u <= lo + 1e-12) & (g_q > 0)) | ((u >= hi - 1e-12) & (g_q < 0))
 
 
 def _state_at(problem: Stage1Problem, theta, model, q) -> _State:
