@@ -168,7 +168,7 @@ def _clusters(model, unnamed: list[int], landmarks: list[int]) -> set:
     return out
 
 
-def _as_spec(spec):
+def as_spec(spec):
     """A class name -> {"class": ...}, a number -> {"sigma_m": ...}; anything else as it is."""
     if isinstance(spec, str):
         return {"class": spec}
@@ -183,7 +183,7 @@ def check_prior_entry(name, spec, where: str, marker_names) -> dict:
     positive finite number. `spec`: a class name, a number (sigma in m) or a dict of both."""
     if name not in marker_names:
         raise ConfigError(f"{where}: entry '{name}': no marker of that name in the model")
-    spec = _as_spec(spec)
+    spec = as_spec(spec)
     if not isinstance(spec, dict) or not spec or set(spec) - {"class", "sigma_m"}:
         raise ConfigError(f"{where}: entry '{name}': expected a class ({', '.join(CLASSES)}), a sigma in m, "
                           f"or {{\"class\": ..., \"sigma_m\": ...}}, got {spec!r}")
@@ -251,7 +251,7 @@ def marker_priors(model, free_axes: dict, overrides=(), class_sigma: dict | None
         out[marker.name] = MarkerPrior(marker.name, cls, float(sigma), free_axes.get(marker.name, ""), source, reason)
     for source, table, *_ in overrides:
         for name, spec in table.items():
-            spec, old = _as_spec(spec), out[name]
+            spec, old = as_spec(spec), out[name]
             cls = spec.get("class", old.cls)
             sigma = spec.get("sigma_m", old.sigma if cls == old.cls else sigmas[cls])
             out[name] = MarkerPrior(name, cls, float(sigma), old.free_axes, source, f"set by the {source}")

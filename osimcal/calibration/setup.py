@@ -21,6 +21,7 @@ from ..model.parse import document_element
 from ..model.xmlutil import child, describe, elements, float_of, range_of, text_of
 from ..validate import check_options, check_subject
 from .calibrate import CalibrationOptions
+from .priors import as_spec
 
 __all__ = ["CalibrationSetup", "read_setup", "write_setup", "template"]
 
@@ -219,6 +220,7 @@ def to_xml(setup: CalibrationSetup, name: str = "subject") -> bytes:
         if source not in ("setup", "cli"):
             continue
         for marker, spec in table.items():
+            spec = as_spec(spec)  # a class name, a sigma (m, as --marker-prior M=0.01 gives) or both
             m = etree.SubElement(objects, "MarkerPrior", name=marker)
             if "class" in spec:
                 etree.SubElement(m, "class").text = spec["class"]

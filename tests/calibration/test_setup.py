@@ -63,3 +63,30 @@ def test_missing_trial_file_is_reported(tmp_path, capsys):
     code = main(["calibrate", str(model), str(tmp_path / "missing.c3d"), "-o", str(tmp_path / "out")])
     assert code == 2 and "missing.c3d" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def _effective_priors(options) -> dict:
+    """{marker: {"class", "sigma_m"}} the setup's and command line's prior tables give (later ones win)."""
+    from osimcal.calibration.priors import as_spec
+
+    out = {}
+    for source, table, *_ in options.marker_priors:
+        if source in ("setup", "cli"):
+            out.update({name: as_spec(spec) for name, spec in table.items()})
+    return out
+
+
+def test_every_marker_prior_form_of_the_command_line_round_trips(tmp_path):
+    """--marker-prior MARKER=SIGMA_M, MARKER=CLASS and MARKER=CLASS:SIGMA_M are written to the setup of the
+    run and read back as the same priors (a bare sigma once crashed the write after a whole calibration)."""
+    from osimcal.cli import _calibration_setup, build_parser
+
+    argv = ["calibrate", str(tmp_path / "m.osim"), str(tmp_path / "t.trc"), "-o", str(tmp_path / "out"),
+            "--marker-prior", "Sternum=0.05", "--marker-prior", "RASI=landmark", "--marker-prior", "C7=tracking:0.02",
+            "--marker-prior", "LASI=5e-3"]
+    setup, _ = _calibration_setup(build_parser(argv).parse_args(argv))
+    again = read_setup(write_setup(setup, tmp_path / "setup.xml"))
+    expected = {"Sternum": {"sigma_m": 0.05}, "RASI": {"class": "landmark"},
+                "C7": {"class": "tracking", "sigma_m": 0.02}, "LASI": {"sigma_m": 0.005}}
+    assert _effective_priors(setup.options) == expected
+    assert _effective_priors(again.options) == expected
