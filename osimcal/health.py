@@ -3,7 +3,8 @@
 A run that completes is not necessarily a result. The checks below catch what ends in "converged"
 although the model does not describe the subject: a marker error a lab would reject, a
 calibration that ends worse than its uniformly scaled start, segment factors no human has, lengths
-held at their bounds, frames IK could not solve. The verdict is plain data:
+held at their bounds, a final geometric stage stopped by its iteration cap, frames IK could not
+solve. The verdict is plain data:
 
     {"trustworthy": bool, "problems": [str, ...], "cautions": [str, ...], "checks": {name: {"ok": bool, ...}}}
 
@@ -198,10 +199,24 @@ def _history_errors(summary: dict) -> tuple:
     return history[0]["mean_error_m"], last["mean_error_m"], last.get("calibration_frames_error_m", last["mean_error_m"])
 
 
+def _polish_check(summary: dict) -> dict:
+    """The final geometric stage (the polish) must have converged: one stopped by its iteration
+    cap leaves lengths and offsets short of the optimum the intervals describe."""
+    polish = next((h for h in summary.get("iterations") or [] if h.get("iteration") == "polish"), {})
+    if "solver_converged" not in polish:
+        return {}
+    return {"polish": _check(polish["solver_converged"],
+                             f"the polish (the final geometric stage) stopped at its cap of {polish['solver_iterations']} "
+                             "iterations, still lowering its cost: the lengths and offsets are not at their optimum "
+                             "(a pose or a parameter on a bound, or a model the markers do not fit)",
+                             iterations=polish["solver_iterations"])}
+
+
 def calibration_health(summary: dict) -> dict:
     """Verdict on a calibration from its summary (calibration.json's content): the final mean
     marker distance, the change from the uniformly scaled start, the segment factors (band and
-    bounds), the starting scale against the height, and the IK of every trial (failed frames)."""
+    bounds), the starting scale against the height, the polish's convergence, and the IK of every
+    trial (failed frames)."""
     start, final, same_frames = _history_errors(summary)
     trials = {n: r.get("mean_marker_distance_m") for n, r in (summary.get("ik") or {}).items()}
     checks = {"mean_error": _mean_error_check(final, "calibration", trials)}
@@ -218,6 +233,7 @@ def calibration_health(summary: dict) -> dict:
     if box:
         checks["offset_box"] = box
     checks.update(_start_check(summary))
+    checks.update(_polish_check(summary))
     ik = summary.get("ik", {})
     if ik:
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()})

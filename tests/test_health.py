@@ -40,6 +40,8 @@ def test_a_sound_calibration_is_trustworthy():
     ({"factors": {"a": 107.5}, "uniform_factor": 107.5}, "factor_band", "a 107.5"),
     ({"factors": {"a": 0.8, "b": 0.8}}, "factor_bounds", "stopped at their bounds (a, b)"),
     ({"ik": {"t": {"frames": 100, "failed_frames": 6}}}, "failed_frames", "t 6 of 100"),
+    ({"iterations": [{"mean_error_m": 0.020}, {"iteration": "polish", "mean_error_m": 0.012, "solver_iterations": 60,
+                                               "solver_converged": False}]}, "polish", "stopped at its cap of 60 iterations"),
 ])
 def test_each_check_fails_on_its_case(changes, check, words):
     health = calibration_health(_summary(**changes))

@@ -306,7 +306,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
     k, d = run.geometry_of(theta)
     current = scaled_model(model, k, d)
-    initial, pairs, holdout = None, chosen, {}
+    initial, pairs, holdout, solved = None, chosen, {}, {}
     if options.polish_frames > 0 and options.joint:
         rough = _run_ik(current, run.trials, options.weights, report=report, label=f"IK of {len(run.trials)} trial(s), loose")
         run.block = run.correlation_lengths(current, rough, [t for t, n in enumerate(run.trial_names) if n != run.static])
@@ -316,7 +316,10 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
             say("out-of-sample check: the last stage fitted on part of the data")
             holdout, theta, q_polish = out_of_sample(run, pairs, q_polish, theta)
         say(f"polish: geometric stage on {pairs.shape[0]} frames")
-        theta, q_polish = _polish(run, pairs, q_polish, theta)
+        theta, q_polish, solved = _polish(run, pairs, q_polish, theta)
+        if not solved["converged"]:
+            notes.append(f"the polish stopped at its cap of {solved['iterations']} iterations, still lowering its cost: "
+                         "the lengths and offsets are not at their optimum")
         k, d = run.geometry_of(theta)
         current = scaled_model(model, k, d)
         initial = {name: np.array(r.q) for name, r in rough.items()}
@@ -329,7 +332,8 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     if initial is not None:
         history.append({"iteration": "polish", "mean_error_m": final_error, "criterion": None,
                         "factors": np.asarray(k).tolist(), "frames": int(pairs.shape[0]),
-                        "calibration_frames_error_m": _finite_or_none(loop_error)})
+                        "calibration_frames_error_m": _finite_or_none(loop_error),
+                        "solver_iterations": int(solved["iterations"]), "solver_converged": bool(solved["converged"])})
         say(f"polish on {pairs.shape[0]} frames: mean marker distance {1000 * final_error:.2f} mm")
     q_fit = np.concatenate([ik[run.trial_names[t]].q[[f]] for t, f in pairs])
     final_problem = run.problem(pairs, q_fit)
@@ -515,15 +519,16 @@ def _polish_pairs(run, rough) -> np.ndarray:
 
 def _polish(run, pairs, q, theta, passes: int = 2):
     """The joint MAP stage on `pairs`: the noise is re-estimated from its residuals and the stage
-    solved once more if the estimate moved by more than 10 %."""
+    solved once more if the estimate moved by more than 10 %. Returns theta, q and the last
+    solve's info (`solve_joint`)."""
     problem = run.with_noise(pairs, q, theta)
     for _ in range(passes):
         before = dict(run.noise)
-        theta, q, _ = run.solve_joint(problem, theta, q, lsq.POLISH, label="polish (iterations, at most)")
+        theta, q, info = run.solve_joint(problem, theta, q, lsq.POLISH, label="polish (iterations, at most)")
         problem = run.with_noise(pairs, q, theta)
         if all(abs(run.noise[g] - before[g]) <= 0.1 * before[g] for g in before):
             break
-    return theta, q
+    return theta, q, info
 
 
 def _bound_notes(run, theta) -> list[str]:

@@ -118,7 +118,7 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
 
     Returns
     -------
-    theta, q (F, n_coordinates), info dict (cost, iterations).
+    theta, q (F, n_coordinates), info dict (cost, iterations, converged: `lsq.minimise`'s).
     """
     ind = model.independent
     cols = np.flatnonzero(free)
@@ -139,8 +139,8 @@ def solve_joint(problem: Stage1Problem, theta0, model, q0, *, free, lower, upper
         moved = max(np.abs(theta - s.theta).max(initial=0.0), np.abs(u - s.u).max(initial=0.0))
         return _state(problem, model, theta, u, ind, base), moved
 
-    state, iterations = lsq.minimise(start, lambda s: _normal_equations(model, s, cols, moved_by), step, settings, progress)
-    return state.theta, state.q, {"cost": state.cost, "iterations": iterations}
+    state, iterations, converged = lsq.minimise(start, lambda s: _normal_equations(model, s, cols, moved_by), step, settings, progress)
+    return state.theta, state.q, {"cost": state.cost, "iterations": iterations, "converged": converged}
 
 
 def _held(u, g_q, lo, hi) -> np.ndarray:

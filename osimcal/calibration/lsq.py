@@ -54,7 +54,9 @@ def minimise(state, linearise, step, settings: LSQSettings, progress=None):
 
     linearise(state) -> system; step(state, system, lam) -> (trial state, largest change of a
     variable); progress: callable(iteration, max_iterations) after each iteration.
-    Returns (state, iterations)."""
+    Returns (state, iterations, converged): converged is False when the iterations ran out
+    before a stopping rule was met (no step lowers the cost, or the last one was below the
+    tolerances)."""
     lam = settings.damping
     iteration = 0
     for iteration in range(1, settings.max_iterations + 1):
@@ -65,15 +67,15 @@ def minimise(state, linearise, step, settings: LSQSettings, progress=None):
                 break
             lam *= 10.0
         if trial.cost > state.cost:
-            break
+            return state, iteration, True
         decrease = (state.cost - trial.cost) / max(state.cost, 1e-300)
         state = trial
         lam = max(lam / 10.0, settings.damping_floor)
         if progress is not None:
             progress(iteration, settings.max_iterations)
         if moved < settings.step_tolerance or decrease < settings.min_decrease:
-            break
-    return state, iteration
+            return state, iteration, True
+    return state, iteration, settings.max_iterations == 0
 
 
 def bounded_step(S, b, theta, lo, hi, rounds: int | None = None):

@@ -209,8 +209,8 @@ def solve_stage1(problem: Stage1Problem, theta0):
         s = lsq.bounded_step(H + lam * np.diag(np.diag(H) + 1e-12), -g, state.theta, lo, hi)
         return state_at(state.theta + s), float(np.abs(s).max()) if s.size else 0.0
 
-    state, iterations = lsq.minimise(state_at(np.clip(np.asarray(theta0, dtype=float), lo, hi)), linearise, step, lsq.STAGE1)
-    return state.theta, {"cost": state.cost, "iterations": iterations}
+    state, iterations, converged = lsq.minimise(state_at(np.clip(np.asarray(theta0, dtype=float), lo, hi)), linearise, step, lsq.STAGE1)
+    return state.theta, {"cost": state.cost, "iterations": iterations, "converged": converged}
 
 
 def posterior_covariance(H, eigen_floor: float = 1e-12) -> np.ndarray:

@@ -76,7 +76,7 @@ def test_poses_beyond_a_bound_do_not_stall_the_joint_stage():
     theta0 = np.r_[np.full(params.n_factors, 1.03), np.zeros(D)]
     theta, q_fit, info = solve_joint(problem, theta0, model, start, free=np.ones(ind.size, dtype=bool), lower=lower,
                                      upper=upper, settings=lsq.POLISH)
-    assert info["iterations"] < 30, info
+    assert info["iterations"] < 30 and info["converged"], info
     assert np.allclose(q_fit[:6, ind[knees]], lower[knees], atol=1e-12)
     state = _state(problem, model, theta, q_fit[:, ind], ind, q_fit[0])
     system = _normal_equations(model, state, np.arange(ind.size), params.displacements[:, 0].astype(int))
