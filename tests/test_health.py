@@ -129,6 +129,7 @@ def test_a_start_25_percent_too_large_is_not_trustworthy(shared, tmp_path):
     assert not health["trustworthy"]
     failing = {name for name, c in health["checks"].items() if not c["ok"]}
     assert failing & {"factor_bounds", "factor_band", "mean_error", "start"}, health
+    assert not result.health["trustworthy"] and set(health["problems"]) <= set(result.health["problems"])  # the Python API says it too
 
 
 def test_the_shared_calibration_is_trustworthy(shared, tmp_path):

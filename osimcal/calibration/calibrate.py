@@ -101,6 +101,15 @@ class CalibrationResult:
     anthropometry: dict = field(default_factory=dict)
     start: dict = field(default_factory=dict)  # how the uniform factor was found (osimcal.calibration.start)
     noise_sd: dict = field(default_factory=dict)  # trial -> marker class -> the noise SD (m) the final stage assumed
+    options: CalibrationOptions | None = None  # the options it ran with
+
+    @property
+    def health(self) -> dict:
+        """The health verdict (`osimcal.health`) calibration.json carries: {"trustworthy", "problems", ...}."""
+        from .output import result_summary  # noqa: PLC0415 (output builds on this module)
+
+        options = {} if self.options is None else {"options": dataclasses.asdict(self.options)}
+        return result_summary(self, inputs=options)["health"]
 
 
 def _mean_error(results) -> float:
@@ -304,6 +313,9 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     notes += weak_notes
     if not converged:
         notes.append(f"stopped after {options.max_iterations} iterations without meeting the {100 * options.tolerance:g} % rule")
+    if options.symmetric:
+        notes.append("left and right segments share one factor (symmetric): the lengths and their intervals assume "
+                     "a symmetric subject and do not cover a difference between the sides")
     k, d = run.geometry_of(theta)
     current = scaled_model(model, k, d)
     initial, pairs, holdout, solved = None, chosen, {}, {}
@@ -354,7 +366,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     table = {name: dict(status[name], length_m=value) for name, value in lengths.items()}
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used, lengths,
                              segment_lengths(model, run.k_base), intervals, weak, notes, converged, run.priors, table,
-                             holdout, anthropometry, start or {}, run.noise_table())
+                             holdout, anthropometry, start or {}, run.noise_table(), options)
 
 
 def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -> dict:

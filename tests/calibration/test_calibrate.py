@@ -206,3 +206,12 @@ def test_parameters_at_bounds_are_named():
     theta = np.array([1.2, 1.05, -0.05, 0.049])
     assert parameters_at_bounds(theta, labels, 2, (0.8, 1.2), 0.05) == ["factor:femur_r = 1.2000", "offset:RKNE.x = -50.0 mm"]
     assert parameters_at_bounds(np.array([1.0, 0.8, 0.0, 0.0]), labels, 2, (0.8, 1.2), 0.05) == ["factor:tibia_r = 0.8000"]
+
+
+def test_a_symmetric_calibration_says_what_it_assumes(gait, real_case):
+    """Left and right sharing one factor is an assumption the intervals cannot cover: the run
+    says so (an asymmetric subject calibrated symmetric falls outside its intervals)."""
+    walk = read_markers(real_case["walk"]).between(0.0, 1.0)
+    with pytest.warns(OsimcalWarning, match="assume a symmetric subject"):
+        calibrate_trials(gait, {"walk": walk}, options=CalibrationOptions(symmetric=True, max_iterations=1, polish_frames=0,
+                                                                         holdout=False))
