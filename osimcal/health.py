@@ -4,7 +4,7 @@ A run that completes is not necessarily a result. The checks below catch what en
 although the model does not describe the subject: a marker error a lab would reject, a
 calibration that ends worse than its uniformly scaled start, segment factors no human has, lengths
 held at their bounds, a final geometric stage stopped by its iteration cap, frames IK could not
-solve. The verdict is plain data:
+solve, a model the IK laid down (the trial's vertical axis is not the model's). The verdict is plain data:
 
     {"trustworthy": bool, "problems": [str, ...], "cautions": [str, ...], "checks": {name: {"ok": bool, ...}}}
 
@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from .kinematics.forward import body_transforms
+
 __all__ = [
     "REJECT_MEAN_ERROR_M",
     "FACTOR_BAND",
@@ -29,6 +31,8 @@ __all__ = [
     "verdict",
     "outliers",
     "OUTLIER_Z",
+    "UPRIGHT_TILT_LIMIT_DEG",
+    "root_tilt",
 ]
 
 REJECT_MEAN_ERROR_M = 0.030
@@ -48,6 +52,11 @@ OFFSET_BOX_LIMIT = 2
 The box lies beyond every marker prior (3 SDs of a tracking marker and more), so an offset on it
 is a place neither the model nor the priors allow: one is a caution, several are mislabelled
 markers (left and right swapped?), another marker set or the wrong model."""
+UPRIGHT_TILT_LIMIT_DEG = 60.0
+"""Median tilt (deg) of the root body from its default-pose orientation beyond which a trial's
+vertical axis is taken not to be the model's: gait, running, sit-to-stand tilt the pelvis by tens
+of degrees, a Z-up lab read as Y-up lays the model down (90 deg)."""
+
 UNTRUSTWORTHY_EXIT = 3
 """Exit status of a command that ran but whose result is not trustworthy."""
 
@@ -91,15 +100,53 @@ def _failed_frames_check(trials: dict) -> dict:
                   limit_fraction=FAILED_FRAMES_LIMIT)
 
 
+def root_tilt(model, q) -> tuple[str, np.ndarray]:
+    """(name, tilt (N,) deg) of the model's root body (of the bodies jointed to ground, the one
+    carrying the most bodies) at the poses q (N, n_coordinates): the angle between ground's Y and
+    the body axis that points along Y in the default pose. A body welded to ground tilts 0."""
+    bodies = model.bodies
+    base = list(range(len(bodies)))
+    for b, body in enumerate(bodies):  # topologically ordered: a parent's base is known
+        base[b] = b if body.parent < 0 else base[body.parent]
+    root = max(set(base), key=base.count)
+    R0 = body_transforms(model, model.default_q[None])[0, root, :3, :3]
+    up_in_body = R0[1]  # R0^T e_y
+    up = body_transforms(model, np.asarray(q, dtype=float))[:, root, :3, :3] @ up_in_body
+    return bodies[root].name, np.degrees(np.arccos(np.clip(up[:, 1], -1.0, 1.0)))
+
+
+def _upright_check(body: str | None, tilt_deg, what: str) -> dict | None:
+    """The root body's median tilt (deg) over the solved frames against UPRIGHT_TILT_LIMIT_DEG."""
+    if body is None or tilt_deg is None or not math.isfinite(tilt_deg):
+        return None
+    return _check(tilt_deg <= UPRIGHT_TILT_LIMIT_DEG,
+                  f"{what}: the model lies down: its root body '{body}' is tilted {tilt_deg:.0f} deg from its "
+                  f"upright default pose in the median frame (above {UPRIGHT_TILT_LIMIT_DEG:.0f} deg): the trial's "
+                  "vertical axis is probably not the model's Y (a Z-up lab needs --rotate zup)",
+                  body=body, tilt_deg=float(tilt_deg), limit_deg=UPRIGHT_TILT_LIMIT_DEG)
+
+
+def median_tilt(result) -> float | None:
+    """Median root-body tilt (deg) of an `IKResult` over its solved frames (None when unknown)."""
+    tilt = getattr(result, "tilt_deg", None)
+    if tilt is None:
+        return None
+    tilt = np.asarray(tilt)[~np.asarray(result.failed)]
+    return float(np.median(tilt)) if tilt.size else None
+
+
 def ik_health(result, what: str = "IK") -> dict:
-    """Verdict on one `IKResult`: its mean marker distance and its failed frames."""
+    """Verdict on one `IKResult`: its mean marker distance, its failed frames, whether its frames
+    settled and whether the model stands."""
     ok = ~np.asarray(result.failed)
     errors = np.asarray(result.errors)[ok]
     errors = errors[np.isfinite(errors)]
     mean = float(errors.mean()) if errors.size else None
-    return verdict({"mean_error": _mean_error_check(mean, what),
-                    "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))}),
-                    "settled": _settled_check(result, what)})
+    checks = {"mean_error": _mean_error_check(mean, what),
+              "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))}),
+              "settled": _settled_check(result, what)}
+    upright = _upright_check(getattr(result, "root_body", None), median_tilt(result), what)
+    return verdict({"upright": upright, **checks} if upright else checks)  # first: it explains the others
 
 
 def _settled_check(result, what: str) -> dict:
@@ -237,6 +284,11 @@ def calibration_health(summary: dict) -> dict:
     ik = summary.get("ik", {})
     if ik:
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()})
+        lying = {n: r for n, r in ik.items() if r.get("root_tilt_deg") is not None}
+        if lying:
+            name, worst = max(lying.items(), key=lambda item: item[1]["root_tilt_deg"])
+            upright = _upright_check(worst.get("root_body"), worst["root_tilt_deg"], f"trial {name}" if len(ik) > 1 else "IK")
+            checks = {"upright": upright, **checks}  # first: a model lying down explains the other problems
     return verdict(checks)
 
 

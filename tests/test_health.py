@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from osimcal.calibration.calibrate import CalibrationOptions
-from osimcal.calibration.output import write_calibration
+from osimcal.calibration.output import result_summary, write_calibration
 from osimcal.calibration.run import calibrate
 from osimcal.errors import ConfigError, MocapFormatError
-from osimcal.health import REJECT_MEAN_ERROR_M, calibration_health, ik_health
+from osimcal.health import REJECT_MEAN_ERROR_M, calibration_health, ik_health, root_tilt
 from osimcal.ik import inverse_kinematics
-from osimcal.mocap import read_trc, write_trc
+from osimcal.mocap import lab_rotation, read_markers, read_trc, write_trc
 from osimcal.model import load_model
 from osimcal.validate import check_height
 
@@ -42,6 +42,8 @@ def test_a_sound_calibration_is_trustworthy():
     ({"ik": {"t": {"frames": 100, "failed_frames": 6}}}, "failed_frames", "t 6 of 100"),
     ({"iterations": [{"mean_error_m": 0.020}, {"iteration": "polish", "mean_error_m": 0.012, "solver_iterations": 60,
                                                "solver_converged": False}]}, "polish", "stopped at its cap of 60 iterations"),
+    ({"ik": {"t": {"frames": 100, "failed_frames": 0, "root_body": "pelvis", "root_tilt_deg": 95.0}}}, "upright",
+     "root body 'pelvis' is tilted 95 deg"),
 ])
 def test_each_check_fails_on_its_case(changes, check, words):
     health = calibration_health(_summary(**changes))
@@ -185,3 +187,35 @@ def test_one_factor_at_its_bound_is_a_caution():
     tied = calibration_health(_summary(factors={"tibia": 1.2, "calcn": 1.2, "toes": 1.2, "b": 1.0},
                                        segment_lengths_m={"tibia->calcn": 0.05, "calcn->toes": 0.1}))
     assert tied["trustworthy"], "bodies tied to one factor count once"
+
+
+def test_root_tilt_is_the_root_body_s_angle_from_its_default_pose(shared, arm26):
+    model = load_model(shared("gait2392", "gait2392_simbody.osim"))
+    q = np.repeat(model.default_q[None], 3, axis=0)
+    q[1, model.coordinate_index("pelvis_list")] = np.radians(90)
+    q[2, model.coordinate_index("pelvis_tilt")] = np.radians(-30)
+    q[2, model.coordinate_index("pelvis_rotation")] = np.radians(70)  # about the vertical: no tilt
+    body, tilt = root_tilt(model, q)
+    assert body == "pelvis"
+    np.testing.assert_allclose(tilt, [0, 90, 30], atol=1e-9)
+    body, tilt = root_tilt(arm26[0], arm26[0].default_q[None] + 0.5)  # root welded to ground
+    np.testing.assert_allclose(tilt, 0, atol=1e-9)
+
+
+def test_a_z_up_trial_read_as_y_up_lays_the_model_down(shared):
+    """A Z-up lab's trial given to a Y-up model without its rotation: IK and calibration fit
+    (the markers are matched), the model lies down, and the verdict says so; the trial as
+    recorded (Y up) stands."""
+    case = lambda name: shared("gait2392", name)  # noqa: E731
+    model = load_model(case("gait2392_simbody.osim"), markers=case("gait2392_Scale_MarkerSet.xml"))
+    walk = read_markers(case("subject01_walk1.trc")).between(0.6, 1.0)
+    in_zup_lab = walk.rotated(lab_rotation("zup").T)
+    upright = inverse_kinematics(model, walk, quiet=True).health
+    assert upright["checks"]["upright"]["ok"] and upright["checks"]["upright"]["tilt_deg"] < 20
+    lying = inverse_kinematics(model, in_zup_lab, quiet=True).health
+    assert not lying["trustworthy"] and not lying["checks"]["upright"]["ok"]
+    assert 80 < lying["checks"]["upright"]["tilt_deg"] < 100
+    assert "--rotate zup" in lying["problems"][0]
+    result = calibrate(model, {"walk": in_zup_lab}, height=1.80, options=CalibrationOptions(frames=5, polish_frames=0))
+    health = calibration_health(result_summary(result))
+    assert not health["checks"]["upright"]["ok"] and "lies down" in health["problems"][0], health

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..atomic import refuse_overwrite_input
 from ..errors import ConfigError, OsimcalWarning
+from ..health import root_tilt
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, read_markers, read_motion, write_motion
 from ..validate import check_trial_size
@@ -38,6 +39,9 @@ class IKResult:
     whose solve did not settle or that a re-solve from a neighbouring frame still improved;
     jumps (N,) frames where a rotational coordinate moved more than JUMP_LIMIT from the frame
     before (they fit better than a re-solve from that frame).
+
+    root_body, tilt_deg (N,): the model's root body and its tilt (deg) from its default-pose
+    orientation (`osimcal.health.root_tilt`; the health's "upright" check).
     """
 
     times: np.ndarray
@@ -51,6 +55,8 @@ class IKResult:
     notes: tuple = field(default_factory=tuple)
     unsettled: np.ndarray | None = None
     jumps: np.ndarray | None = None
+    root_body: str | None = None
+    tilt_deg: np.ndarray | None = None
 
     @property
     def health(self) -> dict:
@@ -265,9 +271,11 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     failed = present < MIN_MARKERS
     if failed.any() and not quiet:
         warnings.warn(f"{int(failed.sum())} frames have fewer than {MIN_MARKERS} tracked markers and are marked as failed", OsimcalWarning, stacklevel=2)
-    return IKResult(trial.times.copy(), problem.full(u), tuple(model.marker_names[k] for k in problem.markers), errors,
+    q = problem.full(u)
+    root, tilt = root_tilt(model, q)
+    return IKResult(trial.times.copy(), q, tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, solution.cost, solution.iterations, tuple(notes),
-                    solution.unsettled & ~failed, solution.jumps & ~failed)
+                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt)
 
 
 def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
