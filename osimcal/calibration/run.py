@@ -15,11 +15,34 @@ from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
 from .output import write_calibration
 from .setup import CalibrationSetup, check_setup, write_setup
 
-__all__ = ["calibrate", "run_setup", "trial_name", "prepare_trial"]
+__all__ = ["calibrate", "run_setup", "trial_names", "static_name", "prepare_trial"]
 
 
-def trial_name(path) -> str:
-    return Path(path).stem
+def _distinct(name: str, taken) -> str:
+    """`name`, or `name_2`, `name_3` ... the first not in `taken`."""
+    out, k = name, 2
+    while out in taken:
+        out, k = f"{name}_{k}", k + 1
+    return out
+
+
+def trial_names(trials) -> list[str]:
+    """Distinct names of trial files: their stems; a stem that two trials share is prefixed by each
+    one's folder name (a/walk.trc, b/walk.trc -> a_walk, b_walk), then numbered. They name the
+    trials' outputs (NAME_ik.mot ...) and their entries in calibration.json."""
+    stems = [Path(t).stem for t in trials]
+    names = []
+    for path, stem in zip(trials, stems):
+        folder = Path(path).resolve().parent.name
+        names.append(_distinct(f"{folder}_{stem}" if stems.count(stem) > 1 and folder else stem, names))
+    return names
+
+
+def static_name(static, trials) -> str:
+    """The static trial's name beside the trials named `trials`: its stem ('static' when not a path),
+    + '_static' when a trial has that name."""
+    name = Path(static).stem if isinstance(static, (str, Path)) else "static"
+    return _distinct(f"{name}_static" if name in trials else name, trials)
 
 
 def prepare_trial(source, *, rotate, filter_hz, time_range=None):
@@ -69,7 +92,7 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     Parameters
     ----------
     model : `Model` or .osim path (generic, unscaled).
-    trials : .trc/.c3d paths or {name: MarkerTrajectories}.
+    trials : .trc/.c3d paths (named by `trial_names`) or {name: MarkerTrajectories}.
     static : optional static trial (path or MarkerTrajectories).
     markers : MarkerSet .xml to attach when `model` is a path.
     height, mass : subject height (m: the cross-check of the starting scale and the anthropometric
@@ -99,24 +122,21 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     if model_height is not None:
         model_height = check_height(model_height, "model height")
     options = _with_model_files(options, model)
-    named = {}
-    items = trials.items() if isinstance(trials, dict) else ((trial_name(t), t) for t in trials)
-    for name, trial in items:
-        named[name] = prepare_trial(trial, rotate=rotate, filter_hz=filter_hz)
-    static_name = None
+    if not isinstance(trials, dict):
+        trials = dict(zip(trial_names(trials), trials))
+    named = {name: prepare_trial(trial, rotate=rotate, filter_hz=filter_hz) for name, trial in trials.items()}
+    static_named = None
     if static is not None:
-        static_name = trial_name(static) if isinstance(static, (str, Path)) else "static"
-        if static_name in named:
-            static_name = f"{static_name}_static"
-        named[static_name] = prepare_trial(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
+        static_named = static_name(static, named)
+        named[static_named] = prepare_trial(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
     if not named:
         raise ConfigError("calibration needs at least one trial")
     for trial in named.values():
         check_trial_size(model, trial)
-    factor, start, notes = starting_factor(model, named, static_name, options.weights, height, model_height, geometry)
+    factor, start, notes = starting_factor(model, named, static_named, options.weights, height, model_height, geometry)
     for note in notes:
         warnings.warn(note, OsimcalWarning, stacklevel=2)
-    result = calibrate_trials(model, named, static=static_name, uniform_factor=factor, options=options, progress=progress,
+    result = calibrate_trials(model, named, static=static_named, uniform_factor=factor, options=options, progress=progress,
                               height=height, start=start)
     result.warnings[:0] = notes
     return result

@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 
 from ..atomic import atomic_write
-from ..calibration.run import prepare_trial, run_setup, trial_name
+from ..calibration.run import prepare_trial, run_setup, trial_names
 from ..errors import ConfigError, OsimcalError, OsimcalWarning
 from ..ik import inverse_kinematics, write_ik_outputs
 from ..model import load_model
@@ -31,11 +31,9 @@ def run_cross(setup, outdir=None, progress=None) -> list[Path]:
     report = as_progress(progress)
     say = report.event
     trials = list(setup.trial_files)
-    names = [trial_name(t) for t in trials]
+    names = trial_names(trials)
     if len(trials) < 2:
         raise ConfigError(f"--cross needs at least two trials, got {len(trials)}")
-    if len(set(names)) != len(names):
-        raise ConfigError("--cross needs trials with different file names (they name the output folders): " + ", ".join(names))
     outdir = Path(outdir or setup.results_directory or "calibration_out")
     written, models = [], {}
     for trial, name in zip(trials, names):

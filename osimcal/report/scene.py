@@ -84,7 +84,7 @@ def _skeleton_pairs(model) -> list:
 
 def _measured_trials(folder: Path, problems: list, label: str) -> dict:
     """{trial name: MarkerTrajectories (model axes, filtered)} named by the folder's setup_calibrate.xml."""
-    from ..calibration.run import prepare_trial, trial_name
+    from ..calibration.run import prepare_trial, static_name, trial_names
     from ..calibration.setup import read_setup
 
     path = folder / "setup_calibrate.xml"
@@ -96,10 +96,10 @@ def _measured_trials(folder: Path, problems: list, label: str) -> dict:
     except (OsimcalError, OSError, ValueError) as exc:
         problems.append(f"{label}: 3D view without the measured markers: {exc}")
         return {}
-    sources = [(trial_name(t), t, None) for t in setup.trial_files]
+    names = trial_names(setup.trial_files)
+    sources = [(name, t, None) for name, t in zip(names, setup.trial_files)]
     if setup.static_file is not None:
-        name = trial_name(setup.static_file)
-        sources.append((f"{name}_static" if name in {s[0] for s in sources} else name, setup.static_file, setup.static_time_range))
+        sources.append((static_name(setup.static_file, names), setup.static_file, setup.static_time_range))
     out = {}
     for name, source, time_range in sources:
         try:

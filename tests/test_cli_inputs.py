@@ -1,0 +1,50 @@
+"""`osimcal calibrate` on awkward inputs, in-process: two trials with the same file name in different
+folders, a folder with a space in its name. The job: the shipped whole-body model on 0.4 s of the
+shipped throw1 (as .trc), one iteration, no polish, no bootstrap (a few seconds)."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import pytest
+
+from osimcal.cli import main
+from osimcal.errors import OsimcalWarning
+from osimcal.mocap import read_markers, write_trc
+
+from .conftest import REPO
+
+MODELS = REPO / "models"
+FAST = ["--height", "1.865", "--mass", "75", "--rotate", "zup", "--frames", "8", "-q"]
+
+
+def _trial(path: Path, start: float) -> Path:
+    """0.4 s of the shipped throw1 from `start` (s after its first frame), written to `path` (.trc)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        trial = read_markers(MODELS / "sample" / "throw1.c3d")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t0 = trial.times[0] + start
+    write_trc(path, trial.between(t0, t0 + 0.4))
+    return path
+
+
+def _calibrate(trials, out: Path, *extra) -> int:
+    return main(["calibrate", str(MODELS / "osim" / "wholebody.osim"), *map(str, trials), *FAST, "-o", str(out), *extra])
+
+
+def test_trials_with_the_same_file_name_keep_their_own_outputs(tmp_path, capsys):
+    """a/walk.trc and b/walk.trc: two motions, two entries of calibration.json["ik"], both in the summary."""
+    a = _trial(tmp_path / "a" / "walk.trc", 0.0)
+    b = _trial(tmp_path / "b" / "walk.trc", 0.5)
+    assert _calibrate([a, b], tmp_path / "out", "--accept-poor") == 0
+    out = capsys.readouterr().out
+    summary = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert sorted(summary["ik"]) == ["a_walk", "b_walk"]
+    motions = sorted(p.name for p in (tmp_path / "out").glob("*_ik.mot"))
+    assert motions == ["a_walk_ik.mot", "b_walk_ik.mot"]
+    assert "a_walk" in out and "b_walk" in out
+    first, second = ((tmp_path / "out" / m).read_text() for m in motions)
+    assert first != second  # each its own trial's motion
