@@ -48,3 +48,19 @@ def test_trials_with_the_same_file_name_keep_their_own_outputs(tmp_path, capsys)
     assert "a_walk" in out and "b_walk" in out
     first, second = ((tmp_path / "out" / m).read_text() for m in motions)
     assert first != second  # each its own trial's motion
+
+
+def test_paths_with_spaces_run_report_and_rerun(tmp_path, capsys):
+    """A trial in "my data/walk 1.trc", outputs in "space run": the report finds the measured markers, and the
+    written setup_calibrate.xml reruns (its <trial_files> once split the path at the space)."""
+    trial = _trial(tmp_path / "my data" / "walk 1.trc", 0.0)
+    first = tmp_path / "space run"
+    assert _calibrate([trial], first, "--accept-poor") == 0
+    err = capsys.readouterr().err
+    assert "unknown marker file type" not in err
+    assert "without the measured markers" not in (first / "report.md").read_text()
+    again = tmp_path / "second run"
+    assert main(["calibrate", "--setup", str(first / "setup_calibrate.xml"), "-o", str(again), "-q", "--accept-poor"]) == 0
+    first_summary, second = (json.loads((f / "calibration.json").read_text()) for f in (first, again))
+    assert list(second["ik"]) == ["walk 1"]
+    assert second["segment_lengths_m"] == pytest.approx(first_summary["segment_lengths_m"], abs=1e-9)

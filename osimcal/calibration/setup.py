@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,6 +101,16 @@ def _path(base: Path, text: str | None) -> Path | None:
     return p if p.is_absolute() else (base / p)
 
 
+def _paths_text(paths) -> str:
+    """Paths separated by spaces; a path holding white space in double quotes."""
+    return " ".join(f'"{p}"' if re.search(r"\s", str(p)) else str(p) for p in paths)
+
+
+def _split_paths(text: str | None) -> list[str]:
+    """The paths of a `_paths_text` list (unquoted space-separated lists as older setups wrote them)."""
+    return [quoted or bare for quoted, bare in re.findall(r'"([^"]*)"|(\S+)', text or "") if quoted or bare]
+
+
 def read_setup(path) -> CalibrationSetup:
     """Read a calibration setup file (paths relative to its folder)."""
     path = Path(path)
@@ -150,12 +161,12 @@ def read_setup(path) -> CalibrationSetup:
     return CalibrationSetup(
         model_file=_path(base, text_of(tool, "model_file")),
         marker_set_file=_path(base, text_of(tool, "marker_set_file")),
-        trial_files=tuple(_path(base, t) for t in (text_of(tool, "trial_files", "") or "").split()),
+        trial_files=tuple(_path(base, t) for t in _split_paths(text_of(tool, "trial_files"))),
         static_file=_path(base, text_of(tool, "static_file")),
         static_time_range=range_of(tool, "static_time_range", path),
         height=number("height"),
         model_height=number("model_height"),
-        geometry=tuple(_path(base, g) for g in (text_of(tool, "geometry", "") or "").split()),
+        geometry=tuple(_path(base, g) for g in _split_paths(text_of(tool, "geometry"))),
         mass=number("mass"),
         lab_axes=text_of(tool, "lab_axes"),
         filter_cutoff=number("filter_cutoff"),
@@ -193,14 +204,16 @@ def to_xml(setup: CalibrationSetup, name: str = "subject") -> bytes:
     p = lambda v: "" if v is None else str(v)  # noqa: E731
     _element(tool, "model_file", p(setup.model_file), "Generic OpenSim model (.osim) to calibrate.")
     _element(tool, "marker_set_file", p(setup.marker_set_file), "Optional OpenSim MarkerSet .xml attached to the model first.")
-    _element(tool, "trial_files", " ".join(str(t) for t in setup.trial_files), "Motion trials (.trc or .c3d), separated by spaces.")
+    _element(tool, "trial_files", _paths_text(setup.trial_files), "Motion trials (.trc or .c3d), separated by spaces; "
+             'a path with spaces in double quotes ("my data/walk 1.trc").')
     _element(tool, "static_file", p(setup.static_file), "Optional static trial.")
     rng = setup.static_time_range
     _element(tool, "static_time_range", "" if not rng else f"{rng[0]} {rng[1]}", "Time range of the static trial to use (s); empty: all.")
     _element(tool, "height", p(setup.height) or "-1", "Subject height (m): cross-checks the starting scale (fitted to the data) "
              "and conditions the anthropometric prior; -1: none.")
     _element(tool, "model_height", p(setup.model_height) or "-1", "The generic model's height (m); -1: measured from its meshes.")
-    _element(tool, "geometry", " ".join(str(g) for g in setup.geometry), "Folders of the model's meshes (to measure its height), separated by spaces.")
+    _element(tool, "geometry", _paths_text(setup.geometry), "Folders of the model's meshes (to measure its height), "
+             "separated by spaces (a path with spaces in double quotes).")
     _element(tool, "mass", p(setup.mass) or "-1", "Subject mass (kg); -1 keeps the model's masses.")
     _element(tool, "lab_axes", p(setup.lab_axes) or "none", "Lab axes to OpenSim's Y-up frame: zup | none | 9 numbers (row-major).")
     _element(tool, "filter_cutoff", p(setup.filter_cutoff) or "-1", "Low-pass cut-off of the markers (Hz, 4th-order zero-lag Butterworth); -1: no filter.")

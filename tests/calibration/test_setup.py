@@ -90,3 +90,16 @@ def test_every_marker_prior_form_of_the_command_line_round_trips(tmp_path):
                 "C7": {"class": "tracking", "sigma_m": 0.02}, "LASI": {"sigma_m": 0.005}}
     assert _effective_priors(setup.options) == expected
     assert _effective_priors(again.options) == expected
+
+
+def test_paths_with_spaces_round_trip_and_old_lists_still_read(tmp_path):
+    setup = CalibrationSetup(model_file=tmp_path / "my models" / "m.osim",
+                             trial_files=(tmp_path / "my data" / "walk 1.trc", tmp_path / "b.trc", tmp_path / "x\ty.c3d"),
+                             geometry=(tmp_path / "Geometry files",), results_directory=tmp_path / "space run")
+    again = read_setup(write_setup(setup, tmp_path / "setup.xml"))
+    assert again.trial_files == setup.trial_files and again.geometry == setup.geometry
+    assert again.model_file == setup.model_file and again.results_directory == setup.results_directory
+    old = tmp_path / "old.xml"  # as earlier versions wrote them: unquoted, space-separated
+    old.write_text('<OpenSimDocument Version="40600"><OsimcalCalibrationTool name="x">'
+                   "<trial_files>t1.c3d\n   sub/t2.trc  </trial_files></OsimcalCalibrationTool></OpenSimDocument>")
+    assert read_setup(old).trial_files == (tmp_path / "t1.c3d", tmp_path / "sub" / "t2.trc")
