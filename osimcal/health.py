@@ -91,13 +91,28 @@ def _mean_error_check(mean_m, what: str, trials: dict | None = None) -> dict:
                   value_m=float(mean_m), limit_m=REJECT_MEAN_ERROR_M)
 
 
-def _failed_frames_check(trials: dict) -> dict:
-    """trials: {name: (failed frames, frames)}."""
+def empty_frames_text(empty) -> str:
+    """What the IK did with a trial's (start, end) frames that hold no marker at all."""
+    start, end = (int(n) for n in empty)
+    where = " and ".join(t for t in (f"{start} at the start" if start else "", f"{end} at the end" if end else "") if t)
+    return (f"{start + end} empty frames ({where}): no marker data there, left out of the IK and its motion "
+            "(not counted as failures)")
+
+
+def _failed_frames_check(trials: dict, empty: dict | None = None) -> dict:
+    """trials: {name: (failed frames, frames)}; empty: {name: (start, end)} frames without any
+    marker left out at the trial's ends (a caution)."""
     bad = {n: (f, t) for n, (f, t) in trials.items() if t and f / t > FAILED_FRAMES_LIMIT}
     text = ", ".join(f"{n} {f} of {t}" for n, (f, t) in bad.items())
-    return _check(not bad, f"IK failed on too many frames (fewer than the markers it needs): {text}",
-                  failed={n: int(f) for n, (f, _) in trials.items()}, frames={n: int(t) for n, (_, t) in trials.items()},
-                  limit_fraction=FAILED_FRAMES_LIMIT)
+    out = _check(not bad, f"IK failed on too many frames (fewer than the markers it needs): {text}",
+                 failed={n: int(f) for n, (f, _) in trials.items()}, frames={n: int(t) for n, (_, t) in trials.items()},
+                 limit_fraction=FAILED_FRAMES_LIMIT)
+    empty = {n: tuple(int(v) for v in e) for n, e in (empty or {}).items() if any(e)}
+    if empty:
+        out["empty_frames"] = empty
+        if out["ok"]:
+            out["caution"] = "; ".join(f"{n}: {empty_frames_text(e)}" for n, e in empty.items())
+    return out
 
 
 def root_tilt(model, q) -> tuple[str, np.ndarray]:
@@ -143,7 +158,8 @@ def ik_health(result, what: str = "IK") -> dict:
     errors = errors[np.isfinite(errors)]
     mean = float(errors.mean()) if errors.size else None
     checks = {"mean_error": _mean_error_check(mean, what),
-              "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))}),
+              "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))},
+                                                    {what: getattr(result, "empty_frames", (0, 0))}),
               "settled": _settled_check(result, what)}
     upright = _upright_check(getattr(result, "root_body", None), median_tilt(result), what)
     return verdict({"upright": upright, **checks} if upright else checks)  # first: it explains the others
@@ -283,7 +299,8 @@ def calibration_health(summary: dict) -> dict:
     checks.update(_polish_check(summary))
     ik = summary.get("ik", {})
     if ik:
-        checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()})
+        checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()},
+                                                        {n: r.get("empty_frames", (0, 0)) for n, r in ik.items()})
         lying = {n: r for n, r in ik.items() if r.get("root_tilt_deg") is not None}
         if lying:
             name, worst = max(lying.items(), key=lambda item: item[1]["root_tilt_deg"])

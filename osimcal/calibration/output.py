@@ -68,7 +68,7 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
     ik = {name: {"frames": int(len(r.times)), "failed_frames": int(r.failed.sum()),
                  "mean_marker_distance_m": float(np.nanmean(r.errors[~r.failed])) if (~r.failed).any() else None,
                  "mean_rms_m": float(np.nanmean(r.rms[~r.failed])) if (~r.failed).any() else None,
-                 "root_body": r.root_body, "root_tilt_deg": median_tilt(r)}
+                 "root_body": r.root_body, "root_tilt_deg": median_tilt(r), "empty_frames": list(r.empty_frames)}
           for name, r in result.ik.items()}
     offsets = {}
     for i, m in enumerate(model.markers):

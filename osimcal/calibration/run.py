@@ -10,6 +10,7 @@ from pathlib import Path
 from ..errors import ConfigError, OsimcalWarning
 from ..mocap import lowpass, read_markers
 from ..model import load_model
+from ..health import empty_frames_text
 from ..validate import check_height, check_options, check_subject, check_trial_size
 from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
 from .output import write_calibration
@@ -47,13 +48,14 @@ def static_name(static, trials) -> str:
 
 def prepare_trial(source, *, rotate, filter_hz, time_range=None):
     """A trial read from a path (rotated lab -> model) or given in memory (taken as is), cut to
-    its time range and low-passed."""
+    its time range (less the frames at its ends with no marker at all) and low-passed."""
     if isinstance(source, (str, Path)):
         trial = read_markers(source, rotate=None if rotate in (None, "none") else rotate)
     else:
         trial = source
     if time_range is not None:
         trial = trial.between(*time_range)
+    trial = trial.without_empty_ends()  # frames without any marker at its ends: not part of the trial
     if filter_hz:
         trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz),
                                     metadata=dict(trial.metadata, filter_hz=filter_hz))
@@ -133,6 +135,8 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
         raise ConfigError("calibration needs at least one trial")
     for trial in named.values():
         check_trial_size(model, trial)
+        if any(trial.metadata.get("empty_frames", (0, 0))):
+            warnings.warn(f"{trial.source or 'trial'}: {empty_frames_text(trial.metadata['empty_frames'])}", OsimcalWarning, stacklevel=2)
     factor, start, notes = starting_factor(model, named, static_named, options.weights, height, model_height, geometry)
     for note in notes:
         warnings.warn(note, OsimcalWarning, stacklevel=2)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..atomic import refuse_overwrite_input
 from ..errors import ConfigError, OsimcalWarning
-from ..health import root_tilt
+from ..health import empty_frames_text, root_tilt
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, read_markers, read_motion, write_motion
 from ..validate import check_trial_size
@@ -42,6 +42,8 @@ class IKResult:
 
     root_body, tilt_deg (N,): the model's root body and its tilt (deg) from its default-pose
     orientation (`osimcal.health.root_tilt`; the health's "upright" check).
+    empty_frames (start, end): frames with no marker at all at the trial's start and end, left out
+    (not failures of the IK; OpenSim's IK tool writes them with the pose of the frame before).
     """
 
     times: np.ndarray
@@ -57,6 +59,7 @@ class IKResult:
     jumps: np.ndarray | None = None
     root_body: str | None = None
     tilt_deg: np.ndarray | None = None
+    empty_frames: tuple = (0, 0)
 
     @property
     def health(self) -> dict:
@@ -84,6 +87,8 @@ class IKResult:
         per_marker = np.nanmean(self.errors[ok], axis=0) if ok.any() else np.full(len(self.marker_names), np.nan)
         worst = int(np.nanargmax(per_marker)) if np.isfinite(per_marker).any() else 0
         head = f"IK: {len(self.times)} frames, {len(self.marker_names)} markers, {int(self.failed.sum())} failed frames"
+        if any(self.empty_frames):
+            head += f" ({empty_frames_text(self.empty_frames)})"
         if not ok.any():
             return "\n".join([head + " (every frame)"] + [f"  note: {n}" for n in self.notes])
         lines = [
@@ -246,6 +251,13 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     if not quiet:
         check_trial_size(model, trial)
     trial = trial.between(start, end)
+    lead, trail = trial.empty_ends()
+    if initial is not None and (lead or trail) and len(initial) == trial.n_frames:
+        initial = np.asarray(initial)[lead:trial.n_frames - trail]
+    trial = trial.without_empty_ends()
+    empty = tuple(trial.metadata.get("empty_frames", (0, 0)))
+    if any(empty) and not quiet:
+        warnings.warn(f"{trial.source or 'trial'}: {empty_frames_text(empty)}", OsimcalWarning, stacklevel=2)
     coordinate_values = None
     if coordinate_file is not None:
         table = read_motion(coordinate_file)
@@ -275,7 +287,7 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     root, tilt = root_tilt(model, q)
     return IKResult(trial.times.copy(), q, tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, solution.cost, solution.iterations, tuple(notes),
-                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt)
+                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty)
 
 
 def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:

@@ -93,8 +93,9 @@ def _root_starts(problem: IKProblem, u0, frames, headings=(0.0, np.pi / 2, np.pi
     ind = list(model.independent)
     u = np.repeat(u0, H, axis=0)
     # Root translation at the centroid of its markers, turned to each heading about the vertical.
-    with np.errstate(invalid="ignore"):
-        centre = np.nanmean(sub.targets, axis=1)
+    seen = ~np.isnan(sub.targets)
+    with np.errstate(invalid="ignore"):  # a frame with no marker: NaN centre, the start's value kept
+        centre = np.where(seen, sub.targets, 0.0).sum(axis=1) / seen.sum(axis=1)
     rotations = [k for k in joint.coordinates if model.coordinates[k].motion_type == "rotational"]
     translations = [k for k in joint.coordinates if model.coordinates[k].motion_type == "translational"]
     for axis_i, k in enumerate(translations[:3]):

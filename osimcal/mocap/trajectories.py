@@ -69,7 +69,8 @@ class MarkerTrajectories:
     rate : sampling rate in Hz.
     source : the file the data came from ('' when built in memory).
     metadata : what the reader knew: original ``units``, ``first_frame``, c3d ``prefixes``,
-        ``lab_rotation`` applied (3x3 nested list), ...
+        ``lab_rotation`` applied (3x3 nested list), ``empty_frames`` (start, end) left out by
+        `without_empty_ends`, ...
     """
 
     times: np.ndarray
@@ -132,6 +133,23 @@ class MarkerTrajectories:
         first = int(np.argmax(keep))
         meta = dict(self.metadata, first_frame=int(self.metadata.get("first_frame", 1)) + first)
         return dataclasses.replace(self, times=self.times[keep], positions=self.positions[keep], metadata=meta)
+
+    def empty_ends(self) -> tuple[int, int]:
+        """(start, end): how many frames at the start and at the end hold no marker at all."""
+        present = np.flatnonzero(~np.isnan(self.positions[..., 0]).all(axis=1))
+        if not present.size:
+            return 0, 0  # nothing anywhere: not an edge of the trial, the whole of it
+        return int(present[0]), int(self.n_frames - 1 - present[-1])
+
+    def without_empty_ends(self) -> MarkerTrajectories:
+        """The trial without its empty frames at the start and end (`empty_ends`), their counts
+        added to ``metadata["empty_frames"]`` (start, end)."""
+        lead, trail = self.empty_ends()
+        if not lead and not trail:
+            return self
+        cut = self.between(self.times[lead], self.times[self.n_frames - 1 - trail])
+        before = self.metadata.get("empty_frames", (0, 0))
+        return dataclasses.replace(cut, metadata=dict(cut.metadata, empty_frames=(int(before[0]) + lead, int(before[1]) + trail)))
 
     def rotated(self, R) -> MarkerTrajectories:
         """Apply the rotation R (3x3, lab -> model) to every position; recorded in metadata."""
