@@ -297,6 +297,9 @@ def calibration_health(summary: dict) -> dict:
         checks["offset_box"] = box
     checks.update(_start_check(summary))
     checks.update(_polish_check(summary))
+    held_out = summary.get("out_of_sample") or {}
+    if held_out.get("scheme") == "none" and held_out.get("reason"):
+        checks["out_of_sample"] = {"ok": True, "caution": f"out-of-sample error not measured: {held_out['reason']}"}
     ik = summary.get("ik", {})
     if ik:
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()},

@@ -16,7 +16,7 @@ from scipy.cluster.vq import kmeans2
 
 from ..errors import ConfigError
 
-__all__ = ["choose_frames", "correlation_frames", "block_bootstrap", "SUBSET_RULES"]
+__all__ = ["choose_frames", "correlation_frames", "longest_lag", "block_bootstrap", "SUBSET_RULES"]
 
 SUBSET_RULES = ("random", "even", "diverse")
 
@@ -51,6 +51,12 @@ def choose_frames(candidates: np.ndarray, n: int, rule: str, seed: int, coordina
     return np.unique(chosen)
 
 
+def longest_lag(n_frames: int, min_blocks: int = 5) -> int:
+    """The longest lag (frames) `correlation_frames` looks at in a trial of `n_frames`: it
+    returns this when the residuals are still alike there (their correlation is not measured)."""
+    return max(1, int(n_frames) // min_blocks)
+
+
 def correlation_frames(residuals, threshold: float = 0.1, min_blocks: int = 5) -> int:
     """How many frames apart marker residuals stop being alike: the first lag at which their
     autocorrelation (each marker axis demeaned; averaged over markers and axes) falls below
@@ -63,7 +69,7 @@ def correlation_frames(residuals, threshold: float = 0.1, min_blocks: int = 5) -
     present = ~np.isnan(r)
     counts = present.sum(axis=0)
     r = np.where(present, r - np.nanmean(np.where(counts > 0, r, 0.0), axis=0), 0.0)
-    longest = max(1, N // min_blocks)
+    longest = longest_lag(N, min_blocks)
     if N < 2 or not present.any():
         return 1
     spectrum = np.fft.rfft(r, n=2 * N, axis=0)
