@@ -12,7 +12,7 @@ import pytest
 from osimcal.calibration.calibrate import CalibrationOptions
 from osimcal.calibration.output import result_summary, write_calibration
 from osimcal.calibration.run import calibrate
-from osimcal.errors import ConfigError, MocapFormatError
+from osimcal.errors import ConfigError, MocapFormatError, OsimcalWarning
 from osimcal.health import REJECT_MEAN_ERROR_M, calibration_health, ik_health, root_tilt
 from osimcal.ik import inverse_kinematics
 from osimcal.mocap import lab_rotation, read_markers, read_trc, write_trc
@@ -212,10 +212,12 @@ def test_a_z_up_trial_read_as_y_up_lays_the_model_down(shared):
     in_zup_lab = walk.rotated(lab_rotation("zup").T)
     upright = inverse_kinematics(model, walk, quiet=True).health
     assert upright["checks"]["upright"]["ok"] and upright["checks"]["upright"]["tilt_deg"] < 20
-    lying = inverse_kinematics(model, in_zup_lab, quiet=True).health
+    with pytest.warns(OsimcalWarning, match="Z looks vertical"):  # said before the run, too
+        lying = inverse_kinematics(model, in_zup_lab).health
     assert not lying["trustworthy"] and not lying["checks"]["upright"]["ok"]
     assert 80 < lying["checks"]["upright"]["tilt_deg"] < 100
     assert "--rotate zup" in lying["problems"][0]
-    result = calibrate(model, {"walk": in_zup_lab}, height=1.80, options=CalibrationOptions(frames=5, polish_frames=0))
+    with pytest.warns(OsimcalWarning, match="Z looks vertical"):
+        result = calibrate(model, {"walk": in_zup_lab}, height=1.80, options=CalibrationOptions(frames=5, polish_frames=0))
     health = calibration_health(result_summary(result))
     assert not health["checks"]["upright"]["ok"] and "lies down" in health["problems"][0], health

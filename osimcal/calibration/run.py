@@ -8,7 +8,8 @@ import warnings
 from pathlib import Path
 
 from ..errors import ConfigError, OsimcalWarning
-from ..mocap import lowpass, read_markers
+from ..mocap import check_vertical, lowpass, read_markers
+from ..mocap.convert import NOMINAL_HEIGHT_M
 from ..model import load_model
 from ..health import empty_frames_text
 from ..validate import check_height, check_options, check_subject, check_trial_size
@@ -135,6 +136,7 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
         raise ConfigError("calibration needs at least one trial")
     for trial in named.values():
         check_trial_size(model, trial)
+        check_vertical(trial, height or NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
         if any(trial.metadata.get("empty_frames", (0, 0))):
             warnings.warn(f"{trial.source or 'trial'}: {empty_frames_text(trial.metadata['empty_frames'])}", OsimcalWarning, stacklevel=2)
     factor, start, notes = starting_factor(model, named, static_named, options.weights, height, model_height, geometry)

@@ -13,7 +13,8 @@ from ..atomic import refuse_overwrite_input
 from ..errors import ConfigError, OsimcalWarning
 from ..health import empty_frames_text, root_tilt
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
-from ..mocap import MarkerTrajectories, read_markers, read_motion, write_motion
+from ..mocap import MarkerTrajectories, check_vertical, read_markers, read_motion, write_motion
+from ..mocap.convert import NOMINAL_HEIGHT_M
 from ..validate import check_trial_size
 from .setup import CoordinateTask
 from .solver import SETTINGS, IKProblem, marker_errors
@@ -250,6 +251,7 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
         trial = read_markers(trial, rotate=rotate)
     if not quiet:
         check_trial_size(model, trial)
+        check_vertical(trial, NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
     trial = trial.between(start, end)
     lead, trail = trial.empty_ends()
     if initial is not None and (lead or trail) and len(initial) == trial.n_frames:
