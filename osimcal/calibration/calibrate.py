@@ -394,6 +394,7 @@ def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -
 def _prepare(model, trials, static, uniform_factor, options, height=None):
     """The Run of a calibration, and the notes so far (units, markers without data, ties)."""
     notes: list[str] = []
+    trials = {name: trial.without_empty_ends() for name, trial in trials.items()}  # as the IK sees them
     if options.static_use not in ("static", "dynamic", "both"):
         raise ConfigError(f"static_use must be static, dynamic or both, got '{options.static_use}'")
     if options.static_use == "static" and static is None:

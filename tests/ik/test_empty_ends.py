@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from osimcal.calibration.calibrate import CalibrationOptions
+from osimcal.calibration.calibrate import CalibrationOptions, calibrate_trials
 from osimcal.calibration.output import result_summary
 from osimcal.calibration.run import calibrate
 from osimcal.errors import OsimcalWarning
@@ -87,3 +87,17 @@ def test_a_start_without_the_root_s_markers_warns_nothing_from_numpy(walk):
         warnings.simplefilter("error", RuntimeWarning)
         result = inverse_kinematics(model, dataclasses.replace(full, positions=positions), quiet=True)
     assert not result.failed.any()
+
+
+def test_calibrate_trials_given_empty_ends_aligns_its_frames(walk):
+    """The Python entry below `calibrate` (no reading, no trimming before it) leaves the empty
+    ends out too, so every stage indexes the frames the IK solved: the polish's poses are those
+    of its own frames, and the result equals that of the trimmed trial."""
+    model, _, holed = walk
+    options = CalibrationOptions(frames=5, polish_frames=10, holdout=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        given = calibrate_trials(model, {"walk": holed}, uniform_factor=1.05, options=options)
+        trimmed = calibrate_trials(model, {"walk": holed.without_empty_ends()}, uniform_factor=1.05, options=options)
+    np.testing.assert_array_equal(given.ik["walk"].times, holed.times[10:-4])
+    np.testing.assert_allclose(given.factors, trimmed.factors, rtol=1e-9)
