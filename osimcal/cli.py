@@ -75,15 +75,20 @@ def _add_info(sub) -> None:
     p.set_defaults(func=_cmd_info)
 
 
-def _parse_weights(items) -> dict | None:
+def _parse_weights(items, marker_names=None) -> dict | None:
+    """{marker: weight} of --weight MARKER=W items (None without any); ConfigError naming --weight for
+    a bad weight or a marker not in `marker_names` (when given)."""
     if not items:
         return None
-    weights = {}
+    from .errors import ConfigError, did_you_mean
     from .validate import number
 
+    weights = {}
     for item in items:
         name, sep, value = item.partition("=")
         weights[name] = number(value, f"--weight {item!r} (NAME=WEIGHT)", lo=0.0, hi=1e12) if sep else 1.0
+        if marker_names is not None and name not in marker_names:
+            raise ConfigError(f"--weight {item!r}: the model has no marker '{name}'{did_you_mean(name, marker_names)}")
     return weights
 
 
@@ -169,12 +174,12 @@ def _cmd_ik(args) -> int:
     start, end = args.start, args.end
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
-    weights = _parse_weights(args.weight)
+    model = load_model(model_path, markers=args.markers)
+    weights = _parse_weights(args.weight, model.marker_names)  # as OpenSim's task set: only these markers
     if weights is None and setup is not None and setup.tasks.marker_weights:
         weights = setup.tasks.marker_weights
     tasks = setup.tasks.coordinate_tasks if setup else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
-    model = load_model(model_path, markers=args.markers)
     result = inverse_kinematics(model, trial_path, weights, start=start, end=end, coordinate_tasks=tasks,
                                 coordinate_file=coordinate_file, rotate=args.rotate,
                                 progress=_frame_counter(_display(args), "IK"),
@@ -259,8 +264,6 @@ def _calibration_setup(args):
         overrides["per_axis"] = True
     if args.uncertain:
         overrides["uncertain"] = dict(_parse_uncertain(u) for u in args.uncertain)
-    if args.weight:
-        overrides["weights"] = _parse_weights(args.weight)
     if args.marker_prior:
         table = dict(_parse_marker_prior(item) for item in args.marker_prior)
         overrides["marker_priors"] = tuple(setup.options.marker_priors) + (("cli", table, "--marker-prior"),)
@@ -283,6 +286,21 @@ def _calibration_setup(args):
         results_directory=Path(args.output) if args.output else (setup.results_directory or Path("calibration_out")),
     )
     return setup, default_job
+
+
+def _with_weights(setup, items):
+    """`setup` with the --weight MARKER=W items on top: each named marker gets its weight, every other
+    marker keeps its own (the setup's IKTaskSet, else 1). ConfigError for a marker the model lacks."""
+    if not items:
+        return setup
+    import dataclasses
+
+    from .model import load_model
+
+    names = load_model(setup.model_file, markers=setup.marker_set_file).marker_names
+    given = _parse_weights(items, names)
+    weights = dict.fromkeys(names, 1.0) if setup.options.weights is None else dict(setup.options.weights)
+    return dataclasses.replace(setup, options=dataclasses.replace(setup.options, weights={**weights, **given}))
 
 
 def _parse_marker_prior(item: str):
@@ -313,6 +331,7 @@ def _cmd_calibrate(args) -> int:
         return 0
     setup, default_job = _calibration_setup(args)
     check_setup(setup, source=args.setup)
+    setup = _with_weights(setup, args.weight)
     outdir = Path(setup.results_directory)
     display = _display(args)
     if default_job:
@@ -421,7 +440,9 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--symmetric", action="store_true", help="left and right segments share a factor")
     p.add_argument("--per-axis", action="store_true", help="one factor per body axis instead of one per segment")
     p.add_argument("--uncertain", action="append", metavar="MARKER[:AXES]", help="an uncertain marker and its free axes (repeat)")
-    p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat)")
+    p.add_argument("--weight", action="append", metavar="MARKER=W",
+                   help="weight of one marker in the IK and the geometric stage (repeat); the others keep theirs "
+                        "(the setup's IKTaskSet, else 1); W=0 leaves the marker out")
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers")
     p.add_argument("--filter", type=float, metavar="HZ", help="low-pass the markers (4th-order zero-lag Butterworth)")
     p.add_argument("-o", "--output", help="output folder (default: the setup's results_directory, else calibration_out)")

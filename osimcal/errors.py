@@ -13,7 +13,16 @@ __all__ = [
     "MocapFormatError",
     "ConfigError",
     "OsimcalWarning",
+    "did_you_mean",
 ]
+
+
+def did_you_mean(name: str, known) -> str:
+    """" (did you mean 'X'?)" for the name of `known` closest to a misspelt `name`; "" when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 class OsimcalError(Exception):

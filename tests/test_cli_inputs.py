@@ -64,3 +64,26 @@ def test_paths_with_spaces_run_report_and_rerun(tmp_path, capsys):
     first_summary, second = (json.loads((f / "calibration.json").read_text()) for f in (first, again))
     assert list(second["ik"]) == ["walk 1"]
     assert second["segment_lengths_m"] == pytest.approx(first_summary["segment_lengths_m"], abs=1e-9)
+
+
+def test_weight_changes_one_marker_and_the_others_stay_tracked(tmp_path, capsys):
+    """--weight RKNE=5: RKNE at 5, the 39 other markers at 1 (once: only RKNE tracked, and the run failed
+    for lack of markers); the written setup says so and reads back the same."""
+    trial = _trial(tmp_path / "walk.trc", 0.0)
+    assert _calibrate([trial], tmp_path / "out", "--weight", "RKNE=5", "--accept-poor") == 0
+    from osimcal.calibration import read_setup
+
+    weights = read_setup(tmp_path / "out" / "setup_calibrate.xml").options.weights
+    assert len(weights) == 40 and weights["RKNE"] == 5.0
+    assert {w for name, w in weights.items() if name != "RKNE"} == {1.0}
+
+
+def test_weight_of_an_unknown_marker_is_bad_input(tmp_path, capsys):
+    trial = _trial(tmp_path / "walk.trc", 0.0)
+    assert _calibrate([trial], tmp_path / "out", "--weight", "RKNEE=2") == 2
+    err = capsys.readouterr().err
+    assert "--weight 'RKNEE=2'" in err and "no marker 'RKNEE'" in err and "did you mean 'RKNE'?" in err
+    assert not (tmp_path / "out").exists()
+    model = MODELS / "osim" / "wholebody.osim"
+    assert main(["ik", str(model), str(trial), "-o", str(tmp_path / "m.mot"), "--rotate", "zup", "--weight", "LKNEE=2"]) == 2
+    assert "did you mean 'LKNE'?" in capsys.readouterr().err

@@ -66,7 +66,7 @@ class CalibrationOptions:
     symmetric: bool = False
     follow_parent: bool = True
     uncertain: dict | None = None  # marker -> free axes; None: markers with fixed=false, xyz
-    weights: dict | None = None  # marker weights (IK and stage 1); None: 1 for every marker
+    weights: dict | None = None  # marker weights (IK and stage 1); None: 1 for every marker; a dict: its markers only (an IKTaskSet)
     static_frames: int = 5  # frames taken from the static trial
     static_use: str = "both"  # frames of stage 1 from: "static", "dynamic", "both"
     tied: tuple = ()  # body names forced to follow their parent
