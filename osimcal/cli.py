@@ -212,7 +212,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--end", type=float, help="last time (s)")
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
     p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat); only these markers are tracked")
-    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers (see convert)")
+    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
     p.set_defaults(func=_cmd_ik)
 
@@ -443,7 +443,7 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--weight", action="append", metavar="MARKER=W",
                    help="weight of one marker in the IK and the geometric stage (repeat); the others keep theirs "
                         "(the setup's IKTaskSet, else 1); W=0 leaves the marker out")
-    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers")
+    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers of a row-major matrix, comma- or space-separated")
     p.add_argument("--filter", type=float, metavar="HZ", help="low-pass the markers (4th-order zero-lag Butterworth)")
     p.add_argument("-o", "--output", help="output folder (default: the setup's results_directory, else calibration_out)")
     p.add_argument("--overwrite", action="store_true",
@@ -499,7 +499,7 @@ def _add_convert(sub) -> None:
         "--rotate",
         default=None,
         help="lab axes to OpenSim's Y-up frame: 'zup' ((x,y,z)->(x,z,-y)), 'none', "
-        "or nine comma-separated numbers of a row-major rotation matrix",
+        "or the nine numbers of a row-major rotation matrix, separated by commas or spaces ('1,0,0,0,0,1,0,-1,0')",
     )
     p.add_argument("--filter", type=float, default=None, metavar="HZ",
                    help="zero-lag 4th-order Butterworth low-pass cut-off (Hz)")

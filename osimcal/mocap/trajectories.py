@@ -11,6 +11,7 @@ Conventions
 from __future__ import annotations
 
 import dataclasses
+import re
 import warnings
 from dataclasses import dataclass, field
 
@@ -167,7 +168,7 @@ def lab_rotation(spec) -> np.ndarray:
     Parameters
     ----------
     spec : None, 'none' / 'yup' / 'y' (identity), 'zup' / 'z' (Z-up lab with X forward:
-        (x, y, z) -> (x, z, -y)), nine comma-separated numbers (row-major), or a 3x3 array.
+        (x, y, z) -> (x, z, -y)), nine numbers (row-major, separated by commas or spaces), or a 3x3 array.
         A matrix must be a proper rotation (orthonormal, determinant +1, to 1e-6).
 
     Returns
@@ -183,10 +184,10 @@ def lab_rotation(spec) -> np.ndarray:
         if key in ("zup", "z", "z-up"):
             return R_ZUP.copy()
         try:
-            numbers = [float(v) for v in key.replace(";", ",").split(",")]
+            numbers = [float(v) for v in re.split(r"[\s,;]+", key.strip(" ,;"))]
         except ValueError:
-            raise ConfigError(f"--rotate {spec!r}: expected 'zup', 'none' or nine comma-separated "
-                              "numbers of a row-major rotation matrix") from None
+            raise ConfigError(f"--rotate {spec!r}: expected 'zup', 'none' or the nine numbers of a row-major "
+                              "rotation matrix, separated by commas or spaces") from None
         if len(numbers) != 9:
             raise ConfigError(f"--rotate {spec!r}: a matrix needs 9 numbers, got {len(numbers)}")
         R = np.array(numbers).reshape(3, 3)

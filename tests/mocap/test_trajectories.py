@@ -108,3 +108,13 @@ def test_check_vertical_on_real_c3d(shared):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert check_vertical(read_markers(c3d, rotate="zup"), 1.78) == []
+
+
+def test_rotation_matrix_numbers_separated_by_commas_or_spaces():
+    zup = lab_rotation("zup")
+    for spec in ("1,0,0,0,0,1,0,-1,0", "1 0 0 0 0 1 0 -1 0", " 1, 0, 0,  0 0 1 ; 0 -1 0 "):
+        np.testing.assert_array_equal(lab_rotation(spec), zup)
+    with pytest.raises(ConfigError, match="commas or spaces"):
+        lab_rotation("1 0 0 x 0 1 0 -1 0")
+    with pytest.raises(ConfigError, match="9 numbers, got 8"):
+        lab_rotation("1 0 0 0 0 1 0 -1")
