@@ -311,12 +311,16 @@ CALIBRATION_OPTION_RULES = {
 
 
 def check_options(options, rules: dict = CALIBRATION_OPTION_RULES) -> None:
-    """ConfigError naming the first option of `options` (a dataclass) outside its rule, a factor
-    bound pair that is not 0 < low <= 1 <= high <= 10, a marker weight that is not finite >= 0, or
+    """ConfigError naming the first option of `options` (a dataclass) outside its rule, a single
+    bootstrap resample, a factor bound pair that is not 0 < low <= 1 <= high <= 10, a marker weight
+    that is not finite >= 0, or
     a marker-class prior SD that is not a positive number of metres for a known class."""
     for name, (integer, lo, hi, open_lo) in rules.items():
         if hasattr(options, name):
             number(getattr(options, name), f"option {name}", lo=lo, hi=hi, integer=integer, open_lo=open_lo)
+    if getattr(options, "bootstrap", 0) == 1:
+        raise ConfigError("option bootstrap: 1 resample has no spread to give an interval; use 0 (none) or at least 2 "
+                          "(20 or more for usable intervals)")
     bounds = getattr(options, "factor_bounds", None)
     if bounds is not None:
         try:

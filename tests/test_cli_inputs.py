@@ -87,3 +87,10 @@ def test_weight_of_an_unknown_marker_is_bad_input(tmp_path, capsys):
     model = MODELS / "osim" / "wholebody.osim"
     assert main(["ik", str(model), str(trial), "-o", str(tmp_path / "m.mot"), "--rotate", "zup", "--weight", "LKNEE=2"]) == 2
     assert "did you mean 'LKNE'?" in capsys.readouterr().err
+
+
+def test_a_single_bootstrap_resample_is_bad_input(tmp_path, capsys):
+    trial = _trial(tmp_path / "walk.trc", 0.0)
+    assert _calibrate([trial], tmp_path / "out", "--bootstrap", "1") == 2
+    err = capsys.readouterr().err
+    assert "bootstrap" in err and "at least 2" in err and not (tmp_path / "out").exists()
