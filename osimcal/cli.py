@@ -20,6 +20,7 @@ __all__ = ["main", "build_parser"]
 
 EXIT_BAD_INPUT = 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that went away
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -679,6 +680,9 @@ def main(argv=None) -> int:
         with cleanup_on_death():  # temporary files go even if the run is killed
             status = _run(args)
         sys.stdout.flush()
+    except KeyboardInterrupt:  # Ctrl-C: the staging folder and temporary files are gone by now
+        print("osimcal: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # the reader went away (osimcal info --json | head): stop quietly, as a filter does
         import os

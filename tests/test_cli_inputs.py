@@ -94,3 +94,29 @@ def test_a_single_bootstrap_resample_is_bad_input(tmp_path, capsys):
     assert _calibrate([trial], tmp_path / "out", "--bootstrap", "1") == 2
     err = capsys.readouterr().err
     assert "bootstrap" in err and "at least 2" in err and not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path):
+    """SIGINT during the calibration: exit 130, 'osimcal: interrupted' as the last line of stderr, no
+    traceback, and neither the output folder nor its staging folder left behind."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    trial = _trial(tmp_path / "data" / "walk.trc", 0.0)
+    command = [sys.executable, "-m", "osimcal", "calibrate", str(MODELS / "osim" / "wholebody.osim"), str(trial),
+               *[a for a in FAST if a != "-q"], "--bootstrap", "500", "-o", str(tmp_path / "out")]
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
+    seen = []
+    for line in process.stderr:  # interrupt once the calibration is under way (its staging folder exists)
+        seen.append(line)
+        if "iteration 1" in line:
+            break
+    assert any(p.name.endswith(".new") for p in tmp_path.iterdir()), "".join(seen)
+    process.send_signal(signal.SIGINT)
+    rest = process.stderr.read()
+    assert process.wait(timeout=120) == 130, rest
+    assert "Traceback" not in rest and rest.strip().splitlines()[-1] == "osimcal: interrupted", rest
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
