@@ -11,13 +11,14 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
 from ..atomic import atomic_write
-from ..errors import ConfigError, OsimParseError
+from ..errors import ConfigError, OsimcalWarning, OsimParseError, did_you_mean
 from ..model.parse import document_element
 from ..model.xmlutil import child, describe, elements, float_of, range_of, text_of
 from ..validate import check_options, check_subject
@@ -111,10 +112,31 @@ def _split_paths(text: str | None) -> list[str]:
     return [quoted or bare for quoted, bare in re.findall(r'"([^"]*)"|(\S+)', text or "") if quoted or bare]
 
 
+_ELEMENTS = ("model_file", "marker_set_file", "trial_files", "static_file", "static_time_range", "height", "model_height",
+             "geometry", "mass", "lab_axes", "filter_cutoff", "results_directory", "UncertainMarkerSet", "MarkerPriorSet",
+             "IKTaskSet", *(tag for tag, *_ in _OPTION_FIELDS))
+RETIRED = ("regularisation",)
+"""Elements older versions wrote that are no longer used: read with a warning."""
+
+
+def _check_elements(tool, path) -> None:
+    """OsimParseError naming the line of an element the tool does not know (the closest known name
+    suggested); a warning for a retired one."""
+    for el in tool:
+        if not isinstance(el.tag, str) or el.tag in _ELEMENTS:
+            continue
+        if el.tag in RETIRED:
+            warnings.warn(f"{path}:{el.sourceline}: <{el.tag}> is no longer used, ignored", OsimcalWarning, stacklevel=3)
+            continue
+        raise OsimParseError(path, f"unknown element <{el.tag}> in <{TOOL}>{did_you_mean(el.tag, _ELEMENTS)}; "
+                                   "docs/setup.md lists the elements", el.sourceline)
+
+
 def read_setup(path) -> CalibrationSetup:
     """Read a calibration setup file (paths relative to its folder)."""
     path = Path(path)
     tool = document_element(path, TOOL, "not an osimcal calibration setup")
+    _check_elements(tool, path)
     base = path.parent
     values = {}
     for tag, name, kind, _ in _OPTION_FIELDS:

@@ -8,7 +8,7 @@ import pytest
 
 from osimcal.calibration import CalibrationOptions, CalibrationSetup, read_setup, write_setup
 from osimcal.cli import main
-from osimcal.errors import OsimParseError
+from osimcal.errors import OsimcalWarning, OsimParseError
 
 
 def test_print_setup_is_a_readable_template(tmp_path, capsys):
@@ -103,3 +103,19 @@ def test_paths_with_spaces_round_trip_and_old_lists_still_read(tmp_path):
     old.write_text('<OpenSimDocument Version="40600"><OsimcalCalibrationTool name="x">'
                    "<trial_files>t1.c3d\n   sub/t2.trc  </trial_files></OsimcalCalibrationTool></OpenSimDocument>")
     assert read_setup(old).trial_files == (tmp_path / "t1.c3d", tmp_path / "sub" / "t2.trc")
+
+
+def test_unknown_element_names_file_line_and_the_closest_element(tmp_path):
+    path = tmp_path / "s.xml"
+    path.write_text('<OpenSimDocument Version="40600">\n<OsimcalCalibrationTool name="x">\n'
+                    "  <!-- a comment -->\n  <frames>10</frames>\n  <bootstap>20</bootstap>\n"
+                    "</OsimcalCalibrationTool></OpenSimDocument>")
+    with pytest.raises(OsimParseError, match=r"s\.xml:5: unknown element <bootstap>.*did you mean 'bootstrap'\?"):
+        read_setup(path)
+    path.write_text('<OpenSimDocument><OsimcalCalibrationTool><frame_count>5</frame_count></OsimcalCalibrationTool></OpenSimDocument>')
+    with pytest.raises(OsimParseError, match="unknown element <frame_count>"):
+        read_setup(path)
+    path.write_text('<OpenSimDocument><OsimcalCalibrationTool><regularisation>1</regularisation>'
+                    "<frames>7</frames></OsimcalCalibrationTool></OpenSimDocument>")
+    with pytest.warns(OsimcalWarning, match="<regularisation> is no longer used"):
+        assert read_setup(path).options.frames == 7
