@@ -93,6 +93,31 @@ def _parse_weights(items, marker_names=None) -> dict | None:
     return weights
 
 
+def _weights_over(base, marker_names, items) -> dict | None:
+    """`base` ({marker: weight} of a task set, None: every marker at 1) with the --weight MARKER=W
+    items on top: each named marker gets its weight, every other keeps its own. ConfigError (see
+    `_parse_weights`) for a marker not in `marker_names`."""
+    given = _parse_weights(items, marker_names)
+    if given is None:
+        return base
+    weights = dict.fromkeys(marker_names, 1.0) if base is None else dict(base)
+    return {**weights, **given}
+
+
+def _check_tracked(weights, model, trial, source: str, need: int = 3) -> None:
+    """ConfigError naming `source` when `weights` leave fewer than `need` markers of both the model
+    and `trial` (a `MarkerTrajectories`) tracked, while more are there to track."""
+    from .errors import ConfigError
+
+    common = [n for n in model.marker_names if n in set(trial.names)]
+    tracked = [n for n in common if weights is None or weights.get(n, 0.0) > 0]
+    need = min(need, len(common))
+    if len(tracked) < need:
+        listed = f" ({', '.join(tracked)})" if tracked else ""
+        raise ConfigError(f"{source} leaves {len(tracked)} tracked marker{'s' * (len(tracked) != 1)}{listed} "
+                          f"of the {len(common)} the model and {trial.source or 'the trial'} share; IK needs {need}")
+
+
 def _cmd_fk(args) -> int:
     from .atomic import refuse_overwrite_input
     from .kinematics.motion import coordinates_from_motion
@@ -161,6 +186,7 @@ def _cmd_ik(args) -> int:
 
     from .ik import inverse_kinematics, read_ik_setup, write_ik_outputs
     from .ik.setup import setup_file
+    from .mocap import read_markers
     from .model import load_model
 
     setup = read_ik_setup(args.setup) if args.setup else None
@@ -176,12 +202,14 @@ def _cmd_ik(args) -> int:
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
     model = load_model(model_path, markers=args.markers)
-    weights = _parse_weights(args.weight, model.marker_names)  # as OpenSim's task set: only these markers
-    if weights is None and setup is not None and setup.tasks.marker_weights:
-        weights = setup.tasks.marker_weights
+    base = setup.tasks.marker_weights if setup is not None and setup.tasks.marker_weights else None
+    weights = _weights_over(base, model.marker_names, args.weight)
+    trial = read_markers(trial_path, rotate=args.rotate)
+    if weights is not None:
+        _check_tracked(weights, model, trial, "--weight" if args.weight else f"{setup.path}: <IKTaskSet>")
     tasks = setup.tasks.coordinate_tasks if setup else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
-    result = inverse_kinematics(model, trial_path, weights, start=start, end=end, coordinate_tasks=tasks,
+    result = inverse_kinematics(model, trial, weights, start=start, end=end, coordinate_tasks=tasks,
                                 coordinate_file=coordinate_file, rotate=args.rotate,
                                 progress=_frame_counter(_display(args), "IK"),
                                 constraint_weight=setup.constraint_weight if setup else float("inf"))
@@ -212,7 +240,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--start", type=float, help="first time (s)")
     p.add_argument("--end", type=float, help="last time (s)")
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
-    p.add_argument("--weight", action="append", metavar="MARKER=W", help="marker weight (repeat); only these markers are tracked")
+    p.add_argument("--weight", action="append", metavar="MARKER=W", help="weight of one marker (repeat); the others keep theirs (the setup's IKTaskSet, else 1); W=0 leaves the marker out")
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
     p.set_defaults(func=_cmd_ik)
@@ -299,9 +327,8 @@ def _with_weights(setup, items):
     from .model import load_model
 
     names = load_model(setup.model_file, markers=setup.marker_set_file).marker_names
-    given = _parse_weights(items, names)
-    weights = dict.fromkeys(names, 1.0) if setup.options.weights is None else dict(setup.options.weights)
-    return dataclasses.replace(setup, options=dataclasses.replace(setup.options, weights={**weights, **given}))
+    weights = _weights_over(setup.options.weights, names, items)
+    return dataclasses.replace(setup, options=dataclasses.replace(setup.options, weights=weights))
 
 
 def _parse_marker_prior(item: str):

@@ -14,7 +14,7 @@ from osimcal.cli import main
 from osimcal.errors import OsimcalWarning
 from osimcal.mocap import read_markers, write_trc
 
-from .conftest import REPO
+from .conftest import REPO, shared_path
 
 MODELS = REPO / "models"
 FAST = ["--height", "1.865", "--mass", "75", "--rotate", "zup", "--frames", "8", "-q"]
@@ -87,6 +87,53 @@ def test_weight_of_an_unknown_marker_is_bad_input(tmp_path, capsys):
     model = MODELS / "osim" / "wholebody.osim"
     assert main(["ik", str(model), str(trial), "-o", str(tmp_path / "m.mot"), "--rotate", "zup", "--weight", "LKNEE=2"]) == 2
     assert "did you mean 'LKNE'?" in capsys.readouterr().err
+
+
+def _ik_gait2392(tmp_path, *extra) -> int:
+    """osimcal ik on 0.1 s of gait2392's subject01_walk1 (its Scale marker set), errors to tmp_path/e.sto."""
+    folder = shared_path("gait2392")
+    return main(["ik", str(folder / "gait2392_simbody.osim"), *extra, "--markers", str(folder / "gait2392_Scale_MarkerSet.xml"),
+                 "--start", "0.5", "--end", "0.6", "-o", str(tmp_path / "m.mot"), "--errors", str(tmp_path / "e.sto"),
+                 "-q", "--accept-poor"])
+
+
+def _error_markers(sto: Path) -> list[str]:
+    header = sto.read_text().split("endheader\n", 1)[1].splitlines()[0].split("\t")
+    return header[header.index("failed") + 1:]
+
+
+@pytest.mark.parametrize("with_setup", [False, True])
+def test_ik_weight_changes_one_marker_and_the_others_stay_tracked(tmp_path, capsys, with_setup):
+    """ik --weight Sternum=10, as calibrate --weight: the other markers keep their weight (the setup's
+    IKTaskSet, else 1) and stay tracked (once: only Sternum was tracked, every frame failed)."""
+    folder = shared_path("gait2392")
+    setup = ["--setup", str(folder / "subject01_Setup_IK.xml")] if with_setup else [str(folder / "subject01_walk1.trc")]
+    assert _ik_gait2392(tmp_path, *setup) == 0
+    every = _error_markers(tmp_path / "e.sto")
+    assert _ik_gait2392(tmp_path, *setup, "--weight", "Sternum=10") == 0
+    assert _error_markers(tmp_path / "e.sto") == every and len(every) > 20
+    assert _ik_gait2392(tmp_path, *setup, "--weight", "Sternum=0") == 0
+    assert _error_markers(tmp_path / "e.sto") == [n for n in every if n != "Sternum"]
+
+
+def test_ik_weights_leaving_too_few_markers_are_bad_input(tmp_path, capsys):
+    """Weights that leave fewer than 3 of the markers the model and the trial share: exit 2 before any
+    work, the message names --weight and the markers left (once: 'no marker of the trial matches')."""
+    folder = shared_path("gait2392")
+    trial = str(folder / "subject01_walk1.trc")
+    capsys.readouterr()
+    zero = [f"--weight={name}=0" for name in ("Sternum", "R.ASIS", "L.ASIS")]
+    assert _ik_gait2392(tmp_path, trial, *zero) == 0  # the others stay tracked
+    from osimcal.model import load_model
+
+    names = load_model(folder / "gait2392_simbody.osim", markers=folder / "gait2392_Scale_MarkerSet.xml").marker_names
+    kept = ("Sternum", "R.ASIS")
+    zero = [f"--weight={name}=0" for name in names if name not in kept]
+    capsys.readouterr()
+    assert _ik_gait2392(tmp_path / "x", trial, *zero) == 2
+    err = capsys.readouterr().err
+    assert "--weight leaves 2 tracked markers (Sternum, R.ASIS)" in err and "IK needs 3" in err
+    assert not (tmp_path / "x").exists()
 
 
 def test_a_single_bootstrap_resample_is_bad_input(tmp_path, capsys):
