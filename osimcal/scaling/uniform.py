@@ -7,7 +7,9 @@ body origins. With all meshes found (model folder, its ``Geometry/``, then `sear
 is the standing height from the sole of the foot to the top of the skull (gait2392: 1.685 m;
 from its 39 scale-set markers and body origins alone: 1.674 m). When meshes are missing the markers and body origins are used and a warning says so:
 markers usually sit a few centimetres inside that envelope (heel and head markers), so give
-``model_height=`` if no mesh is available.
+the model height (``model_height_m=`` / ``--model-height``) if no mesh is available. Body origins
+alone (no mesh found, no markers) are no height: joint centres miss the feet and the head
+(gait2392: 1.017 m for 1.685 m), so that is refused (`ConfigError`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from ..errors import OsimcalWarning
+from ..errors import ConfigError, OsimcalWarning
 from ..kinematics.forward import kinematic_state
 from ..validate import check_height, check_mass
 from .rules import positive, scale_model
@@ -38,16 +40,42 @@ def model_height(model, *, search_paths=(), meshes: bool = True) -> float:
 
 def measure_height(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str]:
     """(`model_height`, a note saying what it was measured from); warns when meshes are missing
-    or the model has none (the height then comes from markers and body origins only)."""
+    or the model has none (the height then comes from markers and body origins only), and raises
+    `ConfigError` when only body origins are left (no mesh found and no markers)."""
     height, what, used, missing = height_measure(model, search_paths=search_paths, meshes=meshes)
+    if not used and not model.markers:
+        raise ConfigError(_origins_only(model, search_paths, meshes, missing))
     if missing:
         shown = ", ".join(missing[:6]) + (", ..." if len(missing) > 6 else "")
         warnings.warn(f"model '{model.name}': height measured without {len(missing)} mesh(es) not found ({shown}); "
-                      "it may be underestimated: pass model_height= or mesh search paths", OsimcalWarning, stacklevel=4)
+                      f"it may be underestimated: give {GIVE_HEIGHT} or {GIVE_MESHES}", OsimcalWarning, stacklevel=4)
     elif meshes and not used:
         warnings.warn(f"model '{model.name}' has no meshes: its height ({height:.3f} m) is measured from {what}, which "
-                      "usually falls a few cm short of the standing height: pass model_height=", OsimcalWarning, stacklevel=4)
+                      f"usually falls a few cm short of the standing height: give {GIVE_HEIGHT}", OsimcalWarning, stacklevel=4)
     return height, what
+
+
+# how to give what the measure lacks, in the Python API's and the CLI's words (the text is shared)
+GIVE_HEIGHT = "the model height (model_height_m= / --model-height H)"
+GIVE_MESHES = "the mesh folder (search_paths= / --geometry DIR)"
+GIVE_MARKERS = "markers (load_model(markers=) / --markers SET.xml)"
+
+
+def _origins_only(model, search_paths, meshes: bool, missing: list) -> str:
+    """Why a height from body origins alone is refused, and what to give instead."""
+    from ..mesh.lookup import search_dirs
+
+    if not meshes:
+        no_mesh = "meshes not used"
+    elif missing:
+        dirs = ", ".join(str(d) for d in search_dirs(model.path, search_paths)) or "no folders"
+        no_mesh = f"none of its {len(missing)} mesh file(s) found (looked in {dirs})"
+    else:
+        no_mesh = "it has no meshes"
+    where = model.path if model.path is not None else f"model '{model.name}'"
+    return (f"{where}: no standing height to scale by: {no_mesh} and it has no markers, so only its "
+            f"{len(model.bodies)} body origins are left (joint centres, which miss the feet and the head); "
+            f"give {GIVE_HEIGHT}, {GIVE_MESHES} or {GIVE_MARKERS}")
 
 
 def height_measure(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str, int, list]:

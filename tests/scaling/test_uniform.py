@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -75,3 +76,32 @@ def test_setup_outputs_go_beside_the_setup_by_default(tmp_path, shared):
                                              "subject01_static_output.mot", "subject01_simbody.osim"}
     assert all(p.parent == tmp_path for p in run.written)
     assert (tmp_path / "gait2392_simbody.osim").read_bytes() == shared("gait2392", "gait2392_simbody.osim").read_bytes()
+
+
+def test_a_height_from_body_origins_alone_is_refused(shared, tmp_path, capsys):
+    """No mesh found (gait2392's meshes are in ../Geometry, not searched) and no markers: the body
+    origins give 1.017 m (factor 1.77 for 1.80 m); that is bad input naming the model file, where
+    the meshes were looked for and the CLI options, in the API and the CLI alike."""
+    from osimcal.cli import main
+
+    path = shared("gait2392", "gait2392_simbody.osim")
+    bare = load_model(path)
+    with pytest.raises(ConfigError, match=r"no markers.*--model-height H.*--geometry DIR.*--markers SET\.xml"):
+        uniform_scale(bare, 1.80)
+    with pytest.raises(ConfigError, match="meshes not used"):
+        model_height(bare, meshes=False)
+    out = tmp_path / "u.osim"
+    assert main(["scale", str(path), "--height", "1.80", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "19 mesh file(s)" in err and f"looked in {path.parent}" in err
+    assert "--model-height H" in err and "--geometry DIR" in err and "--markers SET.xml" in err
+    assert not out.exists()
+    # what is named there works: the mesh folder gives the true factor, the markers a close one
+    assert main(["scale", str(path), "--height", "1.80", "--geometry", str(shared("Geometry")), "-o", str(out)]) == 0
+    assert "factor 1.0726" in capsys.readouterr().out
+    markers = shared("gait2392", "gait2392_Scale_MarkerSet.xml")
+    assert main(["scale", str(path), "--height", "1.80", "--markers", str(markers), "-o", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "factor 1.0750" in printed.out
+    assert re.search(r"19 mesh\(es\) not found.*--model-height H.*--geometry DIR", printed.err)
+    assert main(["scale", str(path), "--height", "1.80", "--model-height", "1.6845", "-o", str(out)]) == 0
