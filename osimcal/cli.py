@@ -597,7 +597,8 @@ def _add_scale(sub) -> None:
 
 
 def _cmd_report(args) -> int:
-    """`osimcal report OUTDIR`: the report of the calibrations in OUTDIR, from its files; 2 when there is none."""
+    """`osimcal report OUTDIR`: the report of the calibrations in OUTDIR, from its files (OsimcalError,
+    exit 2, writing nothing, when there is none)."""
     from pathlib import Path
 
     from .report import write_report
@@ -608,9 +609,6 @@ def _cmd_report(args) -> int:
     for problem in report.problems:
         print(f"report: {problem}", file=sys.stderr)
     print(f"report: {Path(args.outdir).resolve() / 'report.html'} (and report.md, report_*.csv, report_*.png)")
-    if report.empty:
-        print(f"osimcal: error: {args.outdir}: no calibration results to report (the report says so)", file=sys.stderr)
-        return EXIT_BAD_INPUT
     return 0
 
 

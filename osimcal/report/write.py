@@ -31,12 +31,11 @@ PLOT_FILES = {"lengths": "report_lengths.png", "cross": "report_cross_matrix.png
 
 @dataclass
 class Report:
-    """What `write_report` wrote, and what it found wrong (`empty`: no calibration at all)."""
+    """What `write_report` wrote, and what it found wrong."""
 
     outdir: Path
     written: list = field(default_factory=list)
     problems: list = field(default_factory=list)
-    empty: bool = False
     verdict: dict | None = None  # {"trustworthy": bool, "lines": [why not, cautions]} of the calibrations' health
 
 
@@ -183,12 +182,6 @@ def _sections(results, compare, compare_path, problems, references):
     return sections, tables, images, scene
 
 
-def _empty_sections(results, problems):
-    return [Section("No results", paragraphs=[f"Output folder: {results.outdir.resolve()}",
-                                              "There is nothing to report: this folder holds no calibration results."],
-                    bullets=problems)]
-
-
 def _own_files(outdir: Path) -> set:
     """The files in `outdir` named as a report names its tables and plots (another file named
     report_*, such as a user's report_reference.csv, is not the report's to delete)."""
@@ -201,19 +194,20 @@ def write_report(outdir, *, compare=None, references=None) -> Report:
     """Write the report of the calibrations in `outdir`; `compare`: a CSV of reference lengths
     (see `osimcal.report.lengths.read_compare`) for epsilon_n, every name a length of the
     calibrations (ConfigError naming the file otherwise); `references`: {label: .osim} models
-    whose lengths are shown side by side (a scaled model of OpenSim's, a true subject)."""
+    whose lengths are shown side by side (a scaled model of OpenSim's, a true subject).
+    Everything is rendered before the first file is written; a folder without a readable
+    calibration is an OsimcalError giving the causes, and nothing there is written or removed."""
     outdir = Path(outdir)
     results = read_results(outdir)
+    if not results.calibrations:
+        raise OsimcalError(f"{outdir}: no calibration results to report (nothing written): " + "; ".join(results.problems))
     reference = read_compare(compare) if compare else None
     models = reference_lengths(references or {})
     problems = list(results.problems) + [p for c in results.calibrations for p in c.problems]
-    report = Report(outdir, empty=not results.calibrations)
-    if report.empty:
-        sections, tables, images, scene = _empty_sections(results, problems), {}, {}, None
-    else:
-        sections, tables, images, scene = _sections(results, reference, compare, problems, models)
-        verdict = sections[0]
-        report.verdict = {"trustworthy": verdict.verdict, "lines": list(verdict.bullets)}
+    report = Report(outdir)
+    sections, tables, images, scene = _sections(results, reference, compare, problems, models)
+    verdict = sections[0]
+    report.verdict = {"trustworthy": verdict.verdict, "lines": list(verdict.bullets)}
     title = f"osimcal calibration report: {outdir.resolve().name}"
     inputs = ([compare] if compare else []) + list((references or {}).values())
     outputs = {outdir / "report.md": markdown(title, sections),

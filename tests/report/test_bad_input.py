@@ -25,14 +25,31 @@ def copy(cross_outdir, tmp_path):
     return out
 
 
-def test_empty_folder_gives_a_report_that_says_so(tmp_path, capsys):
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    assert cli.main(["report", str(empty)]) == 2
-    assert "no calibration results" in capsys.readouterr().err
-    assert "There is nothing to report" in (empty / "report.md").read_text()
-    assert "There is nothing to report" in (empty / "report.html").read_text()
-    assert not list(empty.glob("report_*"))
+def test_a_folder_without_results_is_an_error_and_nothing_is_written(tmp_path, capsys):
+    """Not a calibrate folder (here: a trial only): exit 2, the cause on stderr, no report written
+    (once: a 'No results' report.html/md)."""
+    folder = tmp_path / "trials"
+    folder.mkdir()
+    (folder / "walk.trc").write_text("PathFileType\t4\n")
+    assert cli.main(["report", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "no calibration results" in err and "no calibration.json there or in its sub-folders" in err
+    assert sorted(p.name for p in folder.iterdir()) == ["walk.trc"]
+
+
+def test_a_truncated_summary_keeps_the_existing_report(gait_outdir, tmp_path, capsys):
+    """A calibration.json cut short: exit 2 naming the file and the JSON error's position; the
+    folder's report (html, md, csv, png) is left as it was (once: replaced by a 'No results' page)."""
+    out = tmp_path / "out"
+    shutil.copytree(gait_outdir, out)
+    summary = out / "calibration.json"
+    summary.write_text(summary.read_text()[:2000])
+    before = {p.name: p.read_bytes() for p in out.glob("report*")}
+    assert {"report.html", "report.md", "report_lengths.csv", "report_lengths.png"} <= set(before)
+    assert cli.main(["report", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{summary}: cannot read the calibration summary" in err and "line" in err and "column" in err, err
+    assert {p.name: p.read_bytes() for p in out.glob("report*")} == before
 
 
 def test_missing_folder_is_an_error(tmp_path, capsys):
