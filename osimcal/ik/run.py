@@ -294,13 +294,16 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
 
 def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
     """Marker errors as an OpenSim .sto: per frame total squared error, RMS, max (m), failed
-    flag, then each marker's distance (m)."""
+    flag, then each marker's distance (m). A failed frame's pose is not determined: its total,
+    RMS and max are NaN (written "nan", as OpenSim's STOFileAdapter does), never a perfect 0."""
     refuse_overwrite_input(path, inputs)
     e = result.errors
     with np.errstate(invalid="ignore"):
         total = np.nansum(e**2, axis=1)
+    summary = np.column_stack([total, result.rms, result.max_error])
+    summary[result.failed] = np.nan
     columns = ["total_squared_error", "marker_error_RMS", "marker_error_max", "failed", *result.marker_names]
-    values = np.column_stack([total, result.rms, result.max_error, result.failed.astype(float), e])
+    values = np.column_stack([summary, result.failed.astype(float), e])
     write_motion(path, result.times, columns, values, in_degrees=False, name="Marker errors")
 
 

@@ -173,6 +173,18 @@ def test_missing_markers_and_failed_frames(shared, tmp_path):
     write_marker_errors(tmp_path / "e.sto", result)
     table = read_motion(tmp_path / "e.sto")
     assert table.column("failed")[10] == 1.0 and table.column("failed")[0] == 0.0
+    # a failed frame has no error, not a perfect fit: NaN, also where its markers fit exactly (10-12)
+    summary = ("total_squared_error", "marker_error_RMS", "marker_error_max")
+    for name in summary:
+        assert np.isnan(table.column(name)[result.failed]).all() and np.isfinite(table.column(name)[~result.failed]).all()
+    assert table.column("marker_error_RMS")[0] == pytest.approx(result.rms[0], abs=1e-10)
+    # OpenSim's reader gives NaN there too (its legacy Storage cannot read NaN in any column)
+    opensim = pytest.importorskip("opensim")
+    read = opensim.TimeSeriesTable(str(tmp_path / "e.sto"))
+    for name in summary:
+        column = read.getDependentColumn(name).to_numpy()
+        assert np.isnan(column[result.failed]).all()
+        assert np.allclose(column[~result.failed], table.column(name)[~result.failed], atol=1e-9)
 
 
 def test_time_range_outside_trial(shared):
