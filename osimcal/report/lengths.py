@@ -168,8 +168,13 @@ def reference_lengths(references: dict) -> dict:
     return out
 
 
+PLAUSIBLE_LENGTH_M = (0.001, 3.0)  # a human segment length (m): anything outside is a unit slip
+
+
 def read_compare(path) -> dict:
-    """Reference lengths {name: m} from a CSV: a header row, then ``name,length`` rows."""
+    """Reference lengths {name: m} from a CSV: a header row, then ``name,length`` rows, in m, or in
+    mm when the header says "mm". ConfigError naming the file and row for a length that is not a
+    number or not a plausible human segment length (`PLAUSIBLE_LENGTH_M`)."""
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as handle:
@@ -178,16 +183,20 @@ def read_compare(path) -> dict:
         raise ConfigError(f"{path}: cannot read the comparison lengths: {exc}") from None
     if len(rows) < 2:
         raise ConfigError(f"{path}: expected a header row and at least one 'name,length' row")
-    scale = 1e-3 if "mm" in ",".join(rows[0]).lower() else 1.0
+    in_mm = "mm" in ",".join(rows[0]).lower()
+    unit = ("mm", "the header says mm") if in_mm else ("m", "a header naming mm, such as 'name,length_mm', makes them mm")
     out = {}
     for lineno, row in enumerate(rows[1:], start=2):
         try:
             value = float(row[1])
         except (IndexError, ValueError):
             raise ConfigError(f"{path}: row {lineno}: expected 'name,length' with a number, got {row!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{path}: row {lineno}: length must be positive, got {row[1]}")
-        out[row[0].strip()] = value * scale
+        metres = value * (1e-3 if in_mm else 1.0)
+        lo, hi = PLAUSIBLE_LENGTH_M
+        if not (math.isfinite(metres) and lo < metres <= hi):
+            raise ConfigError(f"{path}: row {lineno} ({row[0].strip()}): {row[1].strip()} {unit[0]} cannot be a human segment "
+                              f"length (expected {lo:g} to {hi:g} m); lengths are read in {unit[0]} ({unit[1]})")
+        out[row[0].strip()] = metres
     return out
 
 

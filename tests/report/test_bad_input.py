@@ -122,6 +122,22 @@ def test_bad_reference_lengths(copy, tmp_path, capsys):
     assert cli.main(["report", str(copy), "--compare", str(tmp_path / "none.csv")]) == 2
 
 
+@pytest.mark.parametrize("header, value, unit", [("name,length", "410", "m"), ("name,length", "0", "m"),
+                                                 ("name,length", "-0.4", "m"), ("name,length_mm", "0.41", "mm"),
+                                                 ("name,length_mm", "41000", "mm")])
+def test_reference_lengths_that_cannot_be_a_segment_are_bad_input(copy, tmp_path, capsys, header, value, unit):
+    """thigh R = 410 under a header without a unit is read in m: 410 m is no thigh (once: epsilon_n 99.9 %,
+    exit 0). The error names the file, row, value, the unit it was read in, and the mm header."""
+    before = {p.name: p.read_bytes() for p in copy.glob("report*")}
+    bad = tmp_path / "lengths.csv"
+    bad.write_text(f"{header}\nshank R,{'430' if unit == 'mm' else '0.43'}\nthigh R,{value}\n")
+    assert cli.main(["report", str(copy), "--compare", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: row 3 (thigh R): {value} {unit} cannot be a human segment length" in err, err
+    assert f"lengths are read in {unit} (" in err and "mm" in err
+    assert {p.name: p.read_bytes() for p in copy.glob("report*")} == before
+
+
 def test_cross_needs_two_trials(tmp_path, capsys):
     trial = tmp_path / "t.trc"
     trial.write_text("")  # it exists: the trial count is what is wrong
