@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 
 from ..atomic import refuse_overwrite_input
-from ..errors import MocapFormatError, OsimcalWarning
+from ..errors import ConfigError, MocapFormatError, OsimcalWarning
 from ..mocap.motion import MotionTable, coordinate_name, write_motion
 from ..validate import nonfinite
 
@@ -23,7 +23,8 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
 
     Columns are matched by coordinate name (bare, or as ``/jointset/<joint>/<coord>/value``).
     Coordinates the file lacks take their default value (warned); coupled coordinates are then
-    recomputed from their constraints by the kinematics.
+    recomputed from their constraints by the kinematics. A file with none of them (a motion of
+    another model) is a `ConfigError`: it would give a motionless pose.
     """
     bare = [coordinate_name(c) for c in table.columns]
     q = np.tile(np.array([c.default_value for c in model.coordinates], dtype=float), (table.n_rows, 1))
@@ -40,6 +41,9 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
             missing.append(c.name)
     dependent = {model.coordinates[c.dependent].name for c in model.couplers}
     missing = [m for m in missing if m not in dependent]
+    independent = [c.name for c in model.coordinates if c.name not in dependent]
+    if independent and len(missing) == len(independent):
+        raise ConfigError(_none_shared(model, table, independent))
     if missing:
         warnings.warn(f"motion file lacks coordinates {', '.join(missing)}: default values used", OsimcalWarning, stacklevel=2)
     names = set(model.coordinate_names)
@@ -48,6 +52,18 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
         shown = ", ".join(unknown[:8]) + (", ..." if len(unknown) > 8 else "")
         warnings.warn(f"motion file columns not in the model are ignored: {shown}", OsimcalWarning, stacklevel=2)
     return q
+
+
+def _none_shared(model, table: MotionTable, coordinates: list) -> str:
+    """The error for a motion sharing none of `coordinates` (the model's independent ones)."""
+    def few(names):
+        return ", ".join(names[:5]) + (", ..." if len(names) > 5 else "") if names else "none"
+
+    columns = [c for c in table.columns if not c.endswith("/speed")]
+    where = model.path if model.path is not None else f"'{model.name}'"
+    return (f"{table.source or 'the motion'} has none of the model's coordinates: nothing to pose the model with "
+            f"(model {where}: {len(coordinates)} coordinates, {few(coordinates)}; motion: {len(columns)} columns, "
+            f"{few(columns)}): is it a motion of this model?")
 
 
 def write_coordinates(path, model, times, q, *, inputs=(), name: str = "Coordinates") -> None:
