@@ -613,14 +613,20 @@ def _cmd_report(args) -> int:
 
 
 def _parse_references(items) -> dict:
-    """{label: path} from --reference LABEL=MODEL.osim items (a bare path is labelled by its stem)."""
+    """{label: path} from --reference LABEL=MODEL.osim items (a bare path is labelled by its stem);
+    ConfigError for a label given twice."""
     from pathlib import Path
+
+    from .errors import ConfigError
 
     out = {}
     for item in items or ():
         label, sep, path = item.partition("=")
         if not sep:
             label, path = Path(item).stem, item
+        if label in out:
+            raise ConfigError(f"--reference {item!r}: the label '{label}' is already {out[label]}; give each model "
+                              "its own label (--reference LABEL=MODEL.osim)")
         out[label] = Path(path)
     return out
 

@@ -115,10 +115,27 @@ def _trial_figures(results, problems) -> tuple[dict, dict]:
     return angles, heat
 
 
+OWN_COLUMNS = ("calibrated", "uniform", "generic", "mean", "sd", "reference", "ci95_low", "ci95_high")  # Table 1's LABEL_mm
+
+
+def _check_references(references: dict, results, lengths, problems: list) -> None:
+    """ConfigError for a reference label that is one of Table 1's own columns (`OWN_COLUMNS`, a
+    calibration's name); a problem line for a reference model that has none of the lengths."""
+    taken = set(OWN_COLUMNS) | {c.name for c in results.calibrations}
+    for label, values in references.items():
+        if label in taken:
+            raise ConfigError(f"--reference {label}=...: the label '{label}' is one of the report's own columns "
+                              f"({label}_mm); give the model another label (--reference LABEL=MODEL.osim)")
+        if not any(values.get(key, values.get(name)) is not None if key else name in values for name, key in lengths.rows):
+            problems.append(f"reference model '{label}' has none of the calibrated lengths (its column is empty): "
+                            "is it a model of another kind?")
+
+
 def _sections(results, compare, compare_path, problems, references):
     lengths = gather_lengths(results, problems)
     if compare:
         _check_compare(compare, compare_path, lengths)
+    _check_references(references, results, lengths, problems)
     judged = verdicts(results)
     left_out = outliers(lengths.values, judged)
     tables = {"calibrations": _overview(results, judged),

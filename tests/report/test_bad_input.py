@@ -14,6 +14,7 @@ from osimcal.mocap import read_motion, write_motion
 from osimcal.report import plots, write_report
 from osimcal.report.write import PLOT_FILES
 
+from ..conftest import shared_path
 from .conftest import WHOLEBODY
 from .files import read_csv
 
@@ -136,6 +137,24 @@ def test_reference_lengths_that_cannot_be_a_segment_are_bad_input(copy, tmp_path
     assert f"{bad}: row 3 (thigh R): {value} {unit} cannot be a human segment length" in err, err
     assert f"lengths are read in {unit} (" in err and "mm" in err
     assert {p.name: p.read_bytes() for p in copy.glob("report*")} == before
+
+
+def test_reference_labels_are_distinct_and_a_foreign_reference_is_flagged(copy, capsys):
+    """--reference generic=MODEL (the report's own generic_mm) and a label given twice: exit 2, nothing
+    written (once: two generic_mm columns); a model sharing no length (arm26 beside a whole body): a
+    problem on stderr and in the report (once: an empty column, no word)."""
+    before = {p.name: p.read_bytes() for p in copy.glob("report*")}
+    for argv in (["--reference", f"generic={WHOLEBODY}"], ["--reference", f"mean={WHOLEBODY}"],
+                 ["--reference", f"a={WHOLEBODY}", "--reference", f"a={WHOLEBODY}"]):
+        assert cli.main(["report", str(copy), *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert "--reference" in err and "LABEL=MODEL.osim" in err, err
+    assert {p.name: p.read_bytes() for p in copy.glob("report*")} == before
+    arm = shared_path("arm26", "arm26.osim")
+    assert cli.main(["report", str(copy), "--reference", str(arm), "--reference", f"same={WHOLEBODY}"]) == 0
+    err = capsys.readouterr().err
+    assert "reference model 'arm26' has none of the calibrated lengths" in err and "'same'" not in err, err
+    assert "reference model 'arm26' has none" in (copy / "report.md").read_text()
 
 
 def test_cross_needs_two_trials(tmp_path, capsys):
