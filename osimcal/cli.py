@@ -583,7 +583,8 @@ def _cmd_scale(args) -> int:
 
 def _add_scale(sub) -> None:
     p = _parser(sub, "scale", "scale a model as OpenSim's ScaleTool does (uniform by height, or a Scale setup)",
-                "osimcal scale gait2392_simbody.osim --height 1.80 --mass 75 -o scaled.osim   (or: osimcal scale --setup Setup_Scale.xml)")
+                "osimcal scale gait2392_simbody.osim --markers gait2392_Scale_MarkerSet.xml --height 1.80 --mass 75 -o scaled.osim   "
+                "(or: osimcal scale --setup Setup_Scale.xml)")
     p.add_argument("model", nargs="?", help="OpenSim model (.osim) to scale uniformly (not with --setup)")
     p.add_argument("--height", type=float, help="subject height (m): factor = height / model height")
     p.add_argument("--mass", type=float, help="subject mass (kg): body masses and inertias scaled to it")
