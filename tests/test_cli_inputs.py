@@ -155,7 +155,10 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path):
     command = [sys.executable, "-m", "osimcal", "calibrate", str(MODELS / "osim" / "wholebody.osim"), str(trial),
                *[a for a in FAST if a != "-q"], "--bootstrap", "500", "-o", str(tmp_path / "out")]
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
+    # a job started in the background by a shell (CI: `.ci/run &`) inherits SIGINT ignored, which Python
+    # keeps: the child gets Ctrl-C's default back, as a terminal's foreground command has it
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = []
     for line in process.stderr:  # interrupt once the calibration is under way (its staging folder exists)
         seen.append(line)

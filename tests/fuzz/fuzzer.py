@@ -225,10 +225,16 @@ def target_trc(path, data, out):
     return _cli(cli, ["convert", str(path), "-o", str(Path(out) / "copy.trc")], out)
 
 
+MOTION_MODELS = {"arm26": "arm26/arm26.osim", "gait10dof18musc": "corpus/opensim-core/formats/gait10dof18musc_subject01.osim"}
+"""The model each seed motion poses (by the prefix of its file name): a motion of another model is
+bad input (`osimcal.kinematics.motion.coordinates_from_motion`)."""
+
+
 def target_motion(path, data, out):
     from osimcal import cli
 
-    return _cli(cli, ["fk", str(Path(data) / "arm26" / "arm26.osim"), str(path), "-o", str(Path(out) / "fk.trc")], out)
+    model = next(m for prefix, m in MOTION_MODELS.items() if Path(path).name.startswith(prefix))
+    return _cli(cli, ["fk", str(Path(data) / model), str(path), "-o", str(Path(out) / "fk.trc")], out)
 
 
 def target_c3d(path, data, out):
