@@ -170,3 +170,17 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_nothing(tmp_path):
     assert process.wait(timeout=120) == 130, rest
     assert "Traceback" not in rest and rest.strip().splitlines()[-1] == "osimcal: interrupted", rest
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
+
+
+@pytest.mark.parametrize("command", [["info"], ["fk", "MOTION", "-o", "OUT.trc"]])
+def test_a_trial_given_as_the_model_is_named_not_an_osim_model(tmp_path, capsys, command):
+    """A .c3d or .trc where a model goes: the file, its suffix and the commands that read it (once 'malformed XML')."""
+    trc = _trial(tmp_path / "throw.trc", 0.0)
+    for trial in (MODELS / "sample" / "throw1.c3d", trc):
+        args = [a.replace("MOTION", str(MODELS / "sample" / "throw1_truth.mot")).replace("OUT", str(tmp_path / "o"))
+                for a in command]
+        assert main([args[0], str(trial), *args[1:]]) == 2
+        err = capsys.readouterr().err
+        assert f"{trial}: not an OpenSim model (.osim): its suffix is '{trial.suffix}', a marker trial" in err, err
+        assert "ik, calibrate and convert read it" in err and "malformed XML" not in err, err
+    assert not (tmp_path / "o.trc").exists()

@@ -371,6 +371,27 @@ def strip_private_attributes(tree) -> None:
                 del el.attrib[key]
 
 
+#: what a file of another suffix is, and which commands read it (for "not an .osim model" errors)
+OTHER_FILES = {".trc": "a marker trial (ik, calibrate and convert read it)",
+               ".c3d": "a marker trial (ik, calibrate and convert read it)",
+               ".mot": "a motion (fk, and convert --motion, read it)", ".sto": "a motion or results table (fk, and convert --motion, read it)",
+               ".vtp": "a mesh (a model's <mesh_file> names it)", ".csv": "a table (report --compare reads lengths from one)"}
+
+
+def not_a_model(path) -> str:
+    """Why `path`, whose suffix is not .osim, is not read as an OpenSim model."""
+    suffix = Path(path).suffix.lower()
+    what = OTHER_FILES.get(suffix, "not a file type osimcal reads as a model")
+    return f"not an OpenSim model (.osim): its suffix is '{suffix or '(none)'}', {what}"
+
+
+def _looks_like_xml(path) -> bool:
+    """Whether the file's first non-blank byte (after a UTF-8 byte-order mark) is '<'."""
+    with open(path, "rb") as handle:
+        head = handle.read(256).removeprefix(b"\xef\xbb\xbf").lstrip()
+    return head.startswith(b"<")
+
+
 def load_model(path, markers=None) -> Model:
     """Read an OpenSim model (.osim, format 4.x or 3.x), optionally with a separate marker set.
 
@@ -389,7 +410,14 @@ def load_model(path, markers=None) -> Model:
     OsimParseError, UnsupportedComponentError : naming the file, line and component.
     """
     path = Path(path)
-    tree = read_document(path)
+    if path.suffix.lower() in OTHER_FILES and path.is_file() and not _looks_like_xml(path):
+        raise OsimParseError(path, not_a_model(path))
+    try:
+        tree = read_document(path)
+    except OsimParseError as exc:
+        if path.suffix.lower() == ".osim":
+            raise
+        raise OsimParseError(path, f"{not_a_model(path)}; as XML: {exc.message}", exc.line) from None
     if markers is not None:
         attach_marker_set(tree, markers, 20000 if _is_legacy(tree, path) else _version(tree.getroot(), path))
     return model_from_tree(tree, path)
