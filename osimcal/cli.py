@@ -560,9 +560,10 @@ def _cmd_scale(args) -> int:
     from .scaling.uniform import check_height, measure_height
 
     if args.setup:
-        if args.model or args.height is not None:
-            raise OsimcalError("scale --setup takes the model and subject from the setup file: drop MODEL / --height")
-        run = run_scale_setup(args.setup, output_dir=args.output, set_defaults=args.set_defaults)
+        if args.height is not None or args.model_height is not None or args.geometry:
+            raise OsimcalError("scale --setup scales by the setup's measurements and manual scales: drop --height / "
+                               "--model-height / --geometry (they are for uniform scaling)")
+        run = run_scale_setup(_scale_setup(args), output_dir=args.output, set_defaults=args.set_defaults)
         print(run.summary())
         return 0
     if not args.model or args.height is None or not args.output:
@@ -581,15 +582,33 @@ def _cmd_scale(args) -> int:
     return 0
 
 
+def _scale_setup(args):
+    """The ScaleTool setup of --setup, with MODEL and --markers, when given, in place of its
+    GenericModelMaker's <model_file> and <marker_set_file> (as ik's do with an IK setup; a
+    Pose2Sim setup leaves them Unassigned)."""
+    import dataclasses
+    from pathlib import Path
+
+    from .scaling.setup import read_scale_setup
+
+    setup = read_scale_setup(args.setup)
+    given = {"model_file": args.model, "marker_set_file": args.markers}
+    for path in filter(None, given.values()):
+        if not Path(path).is_file():
+            raise FileNotFoundError(2, "No such file", path)
+    return dataclasses.replace(setup, **{tag: Path(p) for tag, p in given.items() if p})
+
+
 def _add_scale(sub) -> None:
     p = _parser(sub, "scale", "scale a model as OpenSim's ScaleTool does (uniform by height, or a Scale setup)",
                 "osimcal scale gait2392_simbody.osim --markers gait2392_Scale_MarkerSet.xml --height 1.80 --mass 75 -o scaled.osim   "
                 "(or: osimcal scale --setup Setup_Scale.xml)")
-    p.add_argument("model", nargs="?", help="OpenSim model (.osim) to scale uniformly (not with --setup)")
+    p.add_argument("model", nargs="?", help="OpenSim model (.osim) to scale; with --setup, in place of the setup's "
+                                            "<model_file> (needed when that is Unassigned, as in Pose2Sim's setups)")
     p.add_argument("--height", type=float, help="subject height (m): factor = height / model height")
     p.add_argument("--mass", type=float, help="subject mass (kg): body masses and inertias scaled to it")
     p.add_argument("-o", "--output", help="scaled .osim (uniform), or output folder for --setup (default: beside the setup)")
-    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model (uniform)")
+    p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model (with --setup: in place of its <marker_set_file>)")
     p.add_argument("--model-height", type=float, help="the model's height (m) instead of measuring it")
     p.add_argument("--geometry", action="append", metavar="DIR", help="mesh folder for measuring the model height (repeat)")
     p.add_argument("--setup", help="OpenSim ScaleTool setup .xml: measurements, manual scales, marker placement")

@@ -5,6 +5,7 @@ shipped throw1 (as .trc), one iteration, no polish, no bootstrap (a few seconds)
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -184,3 +185,31 @@ def test_a_trial_given_as_the_model_is_named_not_an_osim_model(tmp_path, capsys,
         assert f"{trial}: not an OpenSim model (.osim): its suffix is '{trial.suffix}', a marker trial" in err, err
         assert "ik, calibrate and convert read it" in err and "malformed XML" not in err, err
     assert not (tmp_path / "o.trc").exists()
+
+
+def test_scale_setup_with_an_unassigned_model_takes_model_on_the_command_line(tmp_path, capsys, shared):
+    """A ScaleTool setup whose <model_file> and <marker_set_file> are Unassigned (as Pose2Sim's): the error says how
+    to give the model; MODEL --markers on the command line give the same scaled and placed model as the setup naming them."""
+    import numpy as np
+
+    from osimcal.model import load_model
+
+    original = shared("gait2392", "subject01_Setup_Scale.xml")
+    text = original.read_text()
+    for tag in ("model_file", "marker_set_file"):
+        text = re.sub(f"<{tag}>[^<]*</{tag}>", f"<{tag}>Unassigned</{tag}>", text)
+    text = text.replace("subject01_static.trc", str(original.parent / "subject01_static.trc"))
+    setup = tmp_path / "Setup_Scale_unassigned.xml"
+    setup.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        assert main(["scale", "--setup", str(setup), "-o", str(tmp_path / "none")]) == 2
+        err = capsys.readouterr().err
+        assert "names no <model_file>" in err and "osimcal scale MODEL.osim --setup Setup_Scale_unassigned.xml" in err, err
+        model, markers = original.parent / "gait2392_simbody.osim", original.parent / "gait2392_Scale_MarkerSet.xml"
+        assert main(["scale", str(model), "--markers", str(markers), "--setup", str(setup), "-o", str(tmp_path / "a")]) == 0
+        assert main(["scale", "--setup", str(original), "-o", str(tmp_path / "b")]) == 0
+        a, b = (load_model(tmp_path / x / "subject01_simbody.osim") for x in "ab")
+    assert not (tmp_path / "none").exists() and a.marker_names == b.marker_names and len(a.markers) == 39
+    q = np.zeros((1, len(a.coordinates)))
+    np.testing.assert_allclose(a.marker_positions(q), b.marker_positions(q), atol=1e-9)

@@ -125,7 +125,8 @@ def _read_trial(setup: ScaleSetup, path, owner: str):
 
 def _generic(setup: ScaleSetup):
     if setup.model_file is None:
-        raise ConfigError(f"{setup.path}: the GenericModelMaker names no <model_file>")
+        raise ConfigError(f"{setup.path}: the GenericModelMaker names no <model_file> (it is Unassigned or empty): give the "
+                          f"model on the command line (osimcal scale MODEL.osim --setup {setup.path.name}) or in the setup")
     for tag, p in (("model_file", setup.model_file), ("marker_set_file", setup.marker_set_file)):
         if p is not None and not Path(p).is_file():
             raise OsimParseError(setup.path, f"the GenericModelMaker's <{tag}> names a file that does not exist: {p}")
