@@ -571,7 +571,8 @@ def _cmd_scale(args) -> int:
     check_height(args.height)
     check_mass(args.mass)
     model = load_model(args.model, markers=args.markers)
-    measured, what = measure_height(model, search_paths=args.geometry or ()) if args.model_height is None else (args.model_height, "")
+    measured, what = (args.model_height, "") if args.model_height is not None else \
+        measure_height(model, search_paths=args.geometry or (), subject_height=args.height)
     reference = args.model_height if args.model_height is not None else measured
     scaled = uniform_scale(model, args.height, args.mass, model_height_m=reference)
     path = write_model(scaled, args.output, inputs=[p for p in (args.markers,) if p])

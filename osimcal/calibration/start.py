@@ -79,7 +79,8 @@ def starting_factor(model, trials, static=None, weights=None, height=None, model
     by_height, measured_from, rough = None, None, False
     if height is not None:
         if model_height is None:
-            model_height, measured_from, meshes, _ = height_measure(model, search_paths=search_paths)
+            model_height, measured_from, meshes, _ = height_measure(
+                model, search_paths=search_paths, subject_height=float(height))
             rough = not meshes
             if rough:
                 notes.append(f"model height {model_height:.3f} m measured from {measured_from} (no mesh found): it is "

@@ -10,6 +10,13 @@ markers usually sit a few centimetres inside that envelope (heel and head marker
 the model height (``model_height_m=`` / ``--model-height``) if no mesh is available. Body origins
 alone (no mesh found, no markers) are no height: joint centres miss the feet and the head
 (gait2392: 1.017 m for 1.685 m), so that is refused (`ConfigError`).
+
+The extent is a height only if the model is a standing body (`standing_problem`): it lies within
+`STATURE_RANGE_M` and the model's root body (the one joined to the ground that carries the most
+bodies: the pelvis) has legs below it and a trunk and head above it, its origin between
+`ROOT_BAND` of the extent above the lowest point. An arm, a leg or a shoulder model is refused
+(`ConfigError`: arm26 measures 0.57 m from its markers, a factor 3.14 for 1.80 m); give the stature
+of the person it was built from (``model_height_m=`` / ``--model-height``), which is never checked.
 """
 
 from __future__ import annotations
@@ -20,10 +27,25 @@ import numpy as np
 
 from ..errors import ConfigError, OsimcalWarning
 from ..kinematics.forward import kinematic_state
+from ..model.types import GROUND
 from ..validate import check_height, check_mass
 from .rules import positive, scale_model
 
-__all__ = ["model_height", "measure_height", "height_measure", "uniform_scale", "check_height"]
+__all__ = ["model_height", "measure_height", "height_measure", "standing_problem", "uniform_scale", "check_height",
+           "STATURE_RANGE_M", "ROOT_BAND"]
+
+STATURE_RANGE_M = (0.9, 2.2)
+"""A standing body's height (m) measured on a generic model: from a toddler (WHO Child Growth
+Standards 2006: median height at 24 months 0.87 m) to beyond the tallest adults (NCD Risk Factor
+Collaboration, eLife 2016: the tallest national mean, Dutch men, 1.825 m; 2.2 m is over 5 SD of
+about 7 cm above it). An extent outside it is a partial model (arm26 0.57 m) or a wrong unit."""
+ROOT_BAND = (0.35, 0.70)
+"""Where a standing body's root body origin lies in its height, as a fraction above the lowest
+point: the hip joint stands at 0.530 of the stature (Drillis & Contini 1966, in Winter,
+Biomechanics and Motor Control of Human Movement, 4th ed., fig. 4.1), so the legs are about half
+the height below the pelvis and the trunk and head the rest above it. The 17 whole-body models in
+../shared/data and models/ put it at 0.51-0.66; legs-only models at 0.86-0.92 (no trunk or head
+above), arm and shoulder models at 0.73-1.0 or 0.04-0.38 (no legs below)."""
 
 
 def _up(model) -> np.ndarray:
@@ -32,17 +54,20 @@ def _up(model) -> np.ndarray:
     return np.array([0.0, 1.0, 0.0]) if n == 0 else -g / n
 
 
-def model_height(model, *, search_paths=(), meshes: bool = True) -> float:
+def model_height(model, *, search_paths=(), meshes: bool = True, subject_height: float | None = None) -> float:
     """The model's height in m: the default-pose extent along -gravity of the body meshes'
-    vertices, the markers and the body origins (see module docstring)."""
-    return measure_height(model, search_paths=search_paths, meshes=meshes)[0]
+    vertices, the markers and the body origins (see module docstring). `subject_height` (m), if
+    given, only makes a refusal name the factor it would have given."""
+    return measure_height(model, search_paths=search_paths, meshes=meshes, subject_height=subject_height)[0]
 
 
-def measure_height(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str]:
+def measure_height(model, *, search_paths=(), meshes: bool = True, subject_height: float | None = None) -> tuple[float, str]:
     """(`model_height`, a note saying what it was measured from); warns when meshes are missing
     or the model has none (the height then comes from markers and body origins only), and raises
-    `ConfigError` when only body origins are left (no mesh found and no markers)."""
-    height, what, used, missing = height_measure(model, search_paths=search_paths, meshes=meshes)
+    `ConfigError` when only body origins are left (no mesh found and no markers) or the model is
+    not a standing body (`standing_problem`)."""
+    height, what, used, missing = height_measure(model, search_paths=search_paths, meshes=meshes,
+                                                 subject_height=subject_height)
     if not used and not model.markers:
         raise ConfigError(_origins_only(model, search_paths, meshes, missing))
     if missing:
@@ -78,8 +103,60 @@ def _origins_only(model, search_paths, meshes: bool, missing: list) -> str:
             f"give {GIVE_HEIGHT}, {GIVE_MESHES} or {GIVE_MARKERS}")
 
 
-def height_measure(model, *, search_paths=(), meshes: bool = True) -> tuple[float, str, int, list]:
-    """(height m, what it was measured from, meshes used, mesh files not found), without warnings."""
+def height_measure(model, *, search_paths=(), meshes: bool = True, subject_height: float | None = None) -> tuple[float, str, int, list]:
+    """(height m, what it was measured from, meshes used, mesh files not found), without warnings;
+    raises `ConfigError` when the model is not a standing body (`standing_problem`; the message
+    names the factor `subject_height` / height when the subject height is given)."""
+    heights, root_up, used, missing = _heights_up(model, search_paths, meshes)
+    what = f"{used} body meshes, {len(model.markers)} markers and {len(model.bodies)} body origins"
+    problem = standing_problem(model, heights, root_up) if used or model.markers else ""  # origins alone: see measure_height
+    if problem:
+        raise ConfigError(_not_standing(model, problem, float(heights.max() - heights.min()), what, missing, subject_height))
+    return float(heights.max() - heights.min()), what, used, missing
+
+
+def standing_problem(model, heights: np.ndarray, root_up: float) -> str:
+    """Why points at `heights` (m along up) with the root body's origin at `root_up` are not a
+    standing body ('' if they are): an extent outside `STATURE_RANGE_M`, or a root outside
+    `ROOT_BAND` of it."""
+    lo, hi = float(np.min(heights)), float(np.max(heights))
+    s_lo, s_hi = STATURE_RANGE_M
+    if not s_lo <= hi - lo <= s_hi:
+        return f"{hi - lo:.3f} m outside the {s_lo:g}-{s_hi:g} m of a standing person"
+    where = (root_up - lo) / (hi - lo)
+    b_lo, b_hi = ROOT_BAND
+    if not b_lo <= where <= b_hi:
+        root = model.bodies[_root(model)].name
+        lacks = "too little below it for legs" if where < b_lo else "too little above it for a trunk and head"
+        return (f"its root body '{root}' at {100 * where:.0f} % of the extent above the lowest point, {lacks} "
+                f"(a standing person's pelvis is at {100 * b_lo:.0f}-{100 * b_hi:.0f} %)")
+    return ""
+
+
+def _not_standing(model, problem: str, extent: float, what: str, missing: list, subject_height) -> str:
+    """The refusal of a model extent that is no stature: model, extent, how measured, factor, override."""
+    where = model.path if model.path is not None else f"model '{model.name}'"
+    factor = f"; the height factor would be {subject_height / extent:.3f} ({subject_height:g} m / {extent:.3f} m)" \
+        if subject_height is not None and extent > 0 else ""
+    meshes = f" ({len(missing)} mesh file(s) not found: if it is a whole body, give {GIVE_MESHES})" if missing else ""
+    return (f"{where}: not a standing body, so its extent is no height to scale by: {extent:.3f} m along -gravity in its "
+            f"default pose, measured from {what}{meshes}, with {problem}{factor}; give {GIVE_HEIGHT}: the stature of "
+            "the person the model was built from")
+
+
+def _root(model) -> int:
+    """Index of the body joined to the ground that carries the most bodies."""
+    carried = np.zeros(len(model.bodies), dtype=int)
+    for i in range(len(model.bodies) - 1, -1, -1):  # topological order: children after parents
+        if model.bodies[i].parent != GROUND:
+            carried[model.bodies[i].parent] += 1 + carried[i]
+    roots = [i for i, b in enumerate(model.bodies) if b.parent == GROUND]
+    return max(roots, key=lambda i: carried[i]) if roots else 0
+
+
+def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, float, int, list]:
+    """(heights m along up of the body origins, markers and mesh vertices in the default pose,
+    that of the root body's origin, meshes used, mesh files not found)."""
     from ..mesh.lookup import find_mesh, load_mesh
 
     state = kinematic_state(model, model.default_q[None])
@@ -99,9 +176,7 @@ def height_measure(model, *, search_paths=(), meshes: bool = True) -> tuple[floa
                 in_body = local @ mesh.X_B_F[:3, :3].T + mesh.X_B_F[:3, 3]
                 heights.append((in_body @ state.R[0, b].T + state.p[0, b]) @ up)
                 used += 1
-    h = np.concatenate(heights)
-    what = f"{used} body meshes, {len(model.markers)} markers and {len(model.bodies)} body origins"
-    return float(h.max() - h.min()), what, used, missing
+    return np.concatenate(heights), float(state.p[0, _root(model)] @ up), used, missing
 
 
 def uniform_scale(model, height: float, mass=None, *, model_height_m: float | None = None, search_paths=()):
@@ -113,7 +188,7 @@ def uniform_scale(model, height: float, mass=None, *, model_height_m: float | No
     """
     h = check_height(height)
     check_mass(mass)
-    ref = model_height(model, search_paths=search_paths) if model_height_m is None else model_height_m
+    ref = model_height(model, search_paths=search_paths, subject_height=h) if model_height_m is None else model_height_m
     ref = positive(ref, f"model '{model.name}' height", "m")
     factor = h / ref
     return scale_model(model, {b.name: factor for b in model.bodies}, mass=mass)

@@ -105,3 +105,58 @@ def test_a_height_from_body_origins_alone_is_refused(shared, tmp_path, capsys):
     assert "factor 1.0750" in printed.out
     assert re.search(r"19 mesh\(es\) not found.*--model-height H.*--geometry DIR", printed.err)
     assert main(["scale", str(path), "--height", "1.80", "--model-height", "1.6845", "-o", str(out)]) == 0
+
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
+WHOLE_BODIES = [("gait2392", "gait2392_simbody.osim"), ("gait2392", "OutputReference", "subject01_simbody.osim"),
+                ("corpus", "opensim-core", "walk3d", "subject_walk_scaled.osim"),
+                ("corpus", "opensim-core", "gait2392_walks", "subject01_gait2392_scaled.osim"),
+                ("corpus", "opensim-core", "tracking10dof", "subject01.osim"),
+                ("corpus", "opensim-core", "ik", "constraintTest_ikOnly.osim"),
+                ("corpus", "opensim-models", "gait10dof18musc_pipeline", "subject01.osim"),
+                ("corpus", "opencap", "LaiUhlrich2022.osim"), ("corpus", "pose2sim", "Model_Pose2Sim_simple.osim")]
+
+
+def test_a_model_that_is_not_a_standing_body_has_no_height(shared, tmp_path, capsys):
+    """arm26's markers span 0.573 m (a factor 3.14 for 1.80 m, once written with exit 0): bad input
+    naming the model, the extent, what it was measured from, the factor and --model-height; with
+    its meshes (0.993 m) its root body is too high in it for a trunk and head, as a legs-only
+    model's (leg39, 100 %). In the API, the CLI's scale and calibrate alike; nothing written. The
+    stature given is never checked."""
+    from osimcal.calibration import calibrate
+    from osimcal.cli import main
+
+    arm = shared("arm26", "arm26.osim")
+    out = tmp_path / "s.osim"
+    assert main(["scale", str(arm), "--height", "1.80", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(arm) in err and "not a standing body" in err and "0.573 m" in err and "3 markers" in err
+    assert "factor would be 3.141" in err and "--model-height H" in err and "0.9-2.2 m" in err
+    assert not out.exists()
+    assert main(["scale", str(arm), "--height", "1.80", "--geometry", str(shared("Geometry")), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "0.993 m" in err and "36 body meshes" in err and "root body 'base' at 73 %" in err and not out.exists()
+    with pytest.raises(ConfigError, match=r"leg39\.osim: not a standing body.*'pelvis' at 100 %.*trunk and head"):
+        uniform_scale(load_model(shared("leg39", "leg39.osim")), 1.80)
+    trial = shared("arm26", "arm26_elbow_flex.trc")
+    assert main(["-q", "calibrate", str(arm), str(trial), "--height", "1.80", "-o", str(tmp_path / "c")]) == 2
+    assert "not a standing body" in capsys.readouterr().err and not (tmp_path / "c").exists()
+    with pytest.raises(ConfigError, match="factor would be 3.141"):
+        calibrate(arm, [trial], height=1.80)
+    assert main(["scale", str(arm), "--height", "1.80", "--model-height", "1.75", "-o", str(out)]) == 0
+    assert "factor 1.028571" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("parts", WHOLE_BODIES, ids=lambda p: p[-1])
+def test_whole_body_models_stand(shared, parts):
+    """Every whole-body model of ../shared and models/ (meshes where they are found, else markers)
+    is a standing body: its measured height is kept."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(shared(*parts))
+        assert 1.3 < model_height(model, search_paths=[shared("Geometry")]) < 1.95
+
+
+@pytest.mark.parametrize("name", ["wholebody.osim", "wholebody_sc.osim"])
+def test_shipped_whole_body_models_stand(name):
+    assert model_height(load_model(REPO / "models" / "osim" / name)) == pytest.approx(1.8006, abs=1e-3)
