@@ -17,7 +17,7 @@ from pathlib import Path
 
 from _common import REPO  # noqa: F401  (puts the repository on sys.path)
 
-from tests.truth.cases import CASES
+from tests.truth.cases import ALL_CASES, CASES
 from tests.truth.suite import format_rows, pooled, run_subject
 
 
@@ -32,7 +32,7 @@ def _pool_line(label: str, results: list) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(ALL_CASES))
     parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
     parser.add_argument("--frames", type=int, default=None, help="motion frames per subject (default: all)")
     parser.add_argument("--bootstrap", type=int, default=20)
@@ -42,8 +42,8 @@ def main() -> None:
     noisy, clean = [], []
     for name in args.cases:
         for seed in args.seeds:
-            noisy.append(run_subject(CASES[name], seed, root, frames=args.frames, bootstrap=args.bootstrap))
-            clean.append(run_subject(CASES[name], seed, root, noise=False, frames=args.frames, bootstrap=0, opensim=False))
+            noisy.append(run_subject(ALL_CASES[name], seed, root, frames=args.frames, bootstrap=args.bootstrap))
+            clean.append(run_subject(ALL_CASES[name], seed, root, noise=False, frames=args.frames, bootstrap=0, opensim=False))
             print("\n".join(format_rows([noisy[-1], clean[-1]])[2:]), flush=True)
     print("\n".join(format_rows(noisy + clean)))
     print()

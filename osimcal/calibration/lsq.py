@@ -42,8 +42,13 @@ JOINT = LSQSettings(max_iterations=15, damping=1e-4, damping_floor=1e-5, damping
 free directions where lengths trade with poses (the offsets' prior bounds them: 1e-5 reaches the
 minimum of gait2392's polish in 7 iterations where 1e-4 took 19, at the same cost)."""
 
-POLISH = dataclasses.replace(JOINT, max_iterations=60, min_decrease=1e-8)
-"""The joint problem of the final geometry: run to convergence."""
+POLISH = dataclasses.replace(JOINT, max_iterations=200, min_decrease=1e-8)
+"""The joint problem of the final geometry: run to convergence. Its iterations are cheap (the
+poses' blocks are per frame); most runs stop within 4-10. Along a nearly free direction
+Levenberg-Marquardt crawls: on walk3d (a Rajagopal model) a forearm's pronation against a
+tracking marker's offset took 62, each lowering chi-square by about 1e-4 at the end. A larger
+cost decrease as the tolerance would stop at a damped step instead (3 iterations there, a
+length 0.4 mm off), so the cap is what gives room. Hitting it is a health problem."""
 
 HOLDOUT = dataclasses.replace(JOINT, max_iterations=8)
 """The joint problem fitted on part of the data for the out-of-sample error: close is enough."""

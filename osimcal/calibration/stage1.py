@@ -1,7 +1,7 @@
 """Stage 1 of the calibration: with the joint coordinates fixed, the segment factors and marker
 displacements of highest posterior density over a set of frames (a MAP estimate).
 
-The cost is dimensionless (half a chi-square):
+The cost is dimensionless (a chi-square):
 
     sum_f omega_f sum_m w_m |x_m - e_fm|^2 / s^2            marker residuals over the noise variance
   + sum_j (d_j / sigma_j)^2                                  marker offsets over their prior variance

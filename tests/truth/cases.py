@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["Case", "CASES", "case_named"]
+__all__ = ["Case", "CASES", "ALL_CASES", "case_named"]
 
 
 @dataclass(frozen=True)
@@ -118,11 +118,37 @@ WHOLEBODY = Case(
     ),
 )
 
+WALK3D = Case(
+    name="walk3d",
+    model="corpus/opensim-core/walk3d/subject_walk_scaled.osim",
+    marker_set=None,
+    geometry=None,
+    motion="corpus/opensim-core/walk3d/coordinates.sto",
+    motion_range=None,
+    static=("default",),
+    moved=("R.TH1", "L.TH2", "R.SH1", "L.SH2", "R.PSIS", "R.Biceps", "L.Forearm"),
+    excluded=("R_HJC", "L_HJC", "MidPSIS", "MidASIS", "MidClavicle", "L.AnkleJoint", "L.KneeJoint", "L.HeelGround",
+              "L.MT5Ground", "L.ToeGround", "L.AnkleJointGround", "R.AnkleJoint", "R.KneeJoint", "R.HeelGround",
+              "R.MT5Ground", "R.ToeGround", "R.AnkleJointGround"),
+    measurements=(
+        ("pelvis", [("R.ASIS", "L.ASIS"), ("R.PSIS", "L.PSIS")], ["pelvis"]),
+        ("thigh", [("R.ASIS", "R.Knee"), ("L.ASIS", "L.Knee")], ["femur_r", "femur_l", "patella_r", "patella_l"]),
+        ("shank", [("R.Knee", "R.Ankle"), ("L.Knee", "L.Ankle")], ["tibia_r", "tibia_l", "talus_r", "talus_l"]),
+        ("foot", [("R.Heel", "R.Toe"), ("L.Heel", "L.Toe")], ["calcn_r", "calcn_l", "toes_r", "toes_l"]),
+        ("torso", [("R.Shoulder", "R.ASIS"), ("L.Shoulder", "L.ASIS")], ["torso"]),
+        ("humerus", [("R.Shoulder", "R.Elbow"), ("L.Shoulder", "L.Elbow")], ["humerus_r", "humerus_l"]),
+        ("forearm", [("R.Elbow", "R.Wrist"), ("L.Elbow", "L.Wrist")],
+         ["ulna_r", "ulna_l", "radius_r", "radius_l", "hand_r", "hand_l"]),
+    ),
+)
+
 CASES = {c.name: c for c in (GAIT2392, LAI2017, WHOLEBODY)}
+# Cases the bench runs on demand, beyond the suite's (a model the method was not developed on).
+ALL_CASES = CASES | {WALK3D.name: WALK3D}
 
 
 def case_named(name: str) -> Case:
     try:
-        return CASES[name]
+        return ALL_CASES[name]
     except KeyError:
-        raise KeyError(f"no truth case {name!r}; known: {', '.join(CASES)}") from None
+        raise KeyError(f"no truth case {name!r}; known: {', '.join(ALL_CASES)}") from None
