@@ -14,7 +14,7 @@ from lxml import etree
 
 from ..errors import OsimParseError
 from ..model.parse import document_element, document_version
-from ..model.xmlutil import bool_of, child, describe, elements, float_of, range_of, text_of
+from ..model.xmlutil import bool_of, check_known, child, describe, elements, float_of, range_of, text_of
 
 __all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file", "setup_path", "tasks_from_element"]
 
@@ -117,10 +117,19 @@ def _converted(tool):
     return merged
 
 
+ELEMENTS = ("results_directory", "model_file", "constraint_weight", "accuracy", "time_range", "output_motion_file",
+            "report_errors", "IKTaskSet", "marker_file", "coordinate_file", "report_marker_locations", "input_directory")
+"""The elements OpenSim 4.6's InverseKinematicsTool reads (its properties), and 3.x's input_directory."""
+
+
 def read_ik_setup(path) -> IKSetup:
-    """Read an OpenSim ``InverseKinematicsTool`` setup file."""
+    """Read an OpenSim ``InverseKinematicsTool`` setup file (an unknown element, such as a misspelt
+    <time_range>, is an OsimParseError naming its line: OpenSim would ignore it silently)."""
     path = Path(path)
-    tool = _converted(document_element(path, "InverseKinematicsTool", "not an IK setup file", old_tags=("IKTool",)))
+    tool = document_element(path, "InverseKinematicsTool", "not an IK setup file", old_tags=("IKTool",))
+    if document_version(tool) > 20201:  # older tools (AbstractTools with IKTrials) had other elements
+        check_known(tool, ELEMENTS, path)
+    tool = _converted(tool)
     base = path.parent
     ts = child(tool, "IKTaskSet")
     if ts is not None and ts.get("file"):

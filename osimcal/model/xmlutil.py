@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from ..errors import OsimParseError
+from ..errors import OsimParseError, did_you_mean
 from ..validate import bad_range
 
-__all__ = ["elements", "child", "text_of", "floats_of", "float_of", "range_of", "bool_of", "describe"]
+__all__ = ["elements", "child", "text_of", "floats_of", "float_of", "range_of", "bool_of", "describe", "check_known"]
 
 
 def elements(parent):
@@ -35,6 +35,15 @@ def describe(element) -> str:
     """`<Tag name="...">` for error messages."""
     name = element.get("name")
     return f"<{element.tag} name=\"{name}\">" if name is not None else f"<{element.tag}>"
+
+
+def check_known(parent, known, path) -> None:
+    """OsimParseError naming the line of the first child element of `parent` whose tag is not in
+    `known` (the closest known name suggested): a misspelt setting would otherwise be ignored."""
+    for el in elements(parent):
+        if el.tag not in known:
+            raise OsimParseError(path, f"unknown element <{el.tag}> in {describe(parent)}{did_you_mean(el.tag, known)}; "
+                                       f"known: {', '.join(sorted(known))}", el.sourceline)
 
 
 def text_of(parent, tag: str, default: str | None = None) -> str | None:

@@ -15,8 +15,8 @@ import numpy as np
 from ..errors import ConfigError, OsimParseError
 from ..ik.setup import TaskSet, tasks_from_element
 from ..ik.setup import setup_path as _file
-from ..model.parse import document_element
-from ..model.xmlutil import bool_of, child, describe, elements, float_of, floats_of, range_of, text_of
+from ..model.parse import document_element, document_version
+from ..model.xmlutil import bool_of, check_known, child, describe, elements, float_of, floats_of, range_of, text_of
 from ..validate import check_mass
 
 __all__ = ["Measurement", "ScaleSetup", "read_scale_setup", "AXES"]
@@ -123,10 +123,32 @@ def _manual(el, path) -> dict:
     return out
 
 
+ELEMENTS = {
+    "ScaleTool": ("mass", "height", "age", "notes", "GenericModelMaker", "ModelScaler", "MarkerPlacer"),
+    "GenericModelMaker": ("model_file", "marker_set_file"),
+    "ModelScaler": ("apply", "scaling_order", "MeasurementSet", "ScaleSet", "marker_file", "time_range",
+                    "preserve_mass_distribution", "output_model_file", "output_scale_file"),
+    "MarkerPlacer": ("apply", "IKTaskSet", "marker_file", "coordinate_file", "time_range", "output_motion_file",
+                     "output_model_file", "output_marker_file", "max_marker_movement", "optimizer_algorithm"),
+}
+"""The elements OpenSim 4.6's ScaleTool and its parts read (their properties); a 2.x-3.x
+MarkerPlacer's optimizer_algorithm, which 4.6 ignores."""
+
+
+def _check_elements(tool, path) -> None:
+    """OsimParseError naming the line of an element the ScaleTool or one of its parts does not read."""
+    for el in (tool, *(child(tool, tag) for tag in ELEMENTS if tag != "ScaleTool")):
+        if el is not None:
+            check_known(el, ELEMENTS[el.tag], path)
+
+
 def read_scale_setup(path) -> ScaleSetup:
-    """Read an OpenSim ScaleTool setup file (OsimParseError naming file and line when malformed)."""
+    """Read an OpenSim ScaleTool setup file (OsimParseError naming file and line when malformed, or
+    when an element is unknown, such as a misspelt <marker_file>: OpenSim would ignore it)."""
     path = Path(path)
     tool = document_element(path, "ScaleTool", "not an OpenSim scale setup file")
+    if document_version(tool) > 20201:
+        _check_elements(tool, path)
     base = path.parent
     mass = float_of(tool, "mass", -1.0, path)
     if not np.isfinite(mass) or (mass <= 0 and mass != -1.0):

@@ -73,3 +73,25 @@ def test_not_an_ik_setup(tmp_path):
     path.write_text('<OpenSimDocument Version="40000"><ScaleTool name="s"/></OpenSimDocument>')
     with pytest.raises(OsimParseError, match="no <InverseKinematicsTool> element: not an IK setup file"):
         read_ik_setup(path)
+
+
+def test_a_setup_printed_by_opensim_reads(osim, tmp_path):
+    """Every element OpenSim 4.6 writes for an InverseKinematicsTool is one osimcal knows."""
+    tool = osim.InverseKinematicsTool()
+    tool.setStartTime(0.5)
+    tool.setEndTime(1.0)
+    path = tmp_path / "setup.xml"
+    tool.printToXML(str(path))
+    assert read_ik_setup(path).time_range == pytest.approx((0.5, 1.0))
+
+
+def test_a_misspelt_element_names_its_line_and_the_known_one(osim, tmp_path, shared):
+    """OpenSim ignores <time_rnage> and solves the whole trial; osimcal refuses, naming file:line."""
+    text = shared("gait2392", "subject01_Setup_IK.xml").read_text()
+    assert "<time_range>" in text
+    bad = tmp_path / "typo.xml"
+    bad.write_text(text.replace("<time_range>", "<time_rnage>").replace("</time_range>", "</time_rnage>"))
+    line = 1 + bad.read_text().split("<time_rnage>")[0].count("\n")
+    with pytest.raises(OsimParseError, match=rf"typo.xml:{line}: unknown element <time_rnage> in "
+                                             r"<InverseKinematicsTool name=\".*\"> \(did you mean 'time_range'\?\)"):
+        read_ik_setup(bad)

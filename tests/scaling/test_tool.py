@@ -229,3 +229,16 @@ def test_cli_setup_and_uniform_routes(tmp_path, shared, capsys):
     assert main(["scale", "--setup", str(shared("gait2392", "subject01_Setup_Scale.xml")), "--height", "1.8"]) == 2
     assert not (tmp_path / "bad.osim").exists()
     assert "error" in capsys.readouterr().err
+
+
+def test_a_misspelt_element_names_its_line_and_the_known_one(tmp_path, shared):
+    """OpenSim ignores <marker_flie> (then scales from no trial); osimcal names file:line."""
+    text = shared("gait2392", "subject01_Setup_Scale.xml").read_text()
+    bad = tmp_path / "typo.xml"
+    for good, typo, parent in (("marker_file", "marker_flie", "ModelScaler"), ("notes", "notse", "ScaleTool"),
+                               ("model_file", "model_flie", "GenericModelMaker")):
+        bad.write_text(text.replace(f"<{good}>", f"<{typo}>", 1).replace(f"</{good}>", f"</{typo}>", 1))
+        line = 1 + bad.read_text().split(f"<{typo}>")[0].count("\n")
+        with pytest.raises(OsimParseError, match=rf"typo.xml:{line}: unknown element <{typo}> in <{parent}.*"
+                                                 rf"\(did you mean '{good}'\?\)"):
+            read_scale_setup(bad)
