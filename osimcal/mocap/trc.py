@@ -309,18 +309,39 @@ def _chunk_trajectories(values, rows, header: TrcHeader, last_time: float) -> Ma
     return MarkerTrajectories(times, header.names, pos, header.rate, header.path, meta)
 
 
-def _rate_from_times(header: TrcHeader, times) -> TrcHeader:
-    """The header with the rate (Hz) of the first rows' median time step, and a warning saying so:
-    for a header whose DataRate is not a rate (0, negative, not a number)."""
+def _times_rate(times) -> float:
+    """The rate (Hz) of the Time column: 1 / the mean step, over the steps within half to 1.5 times
+    the median one (rounded times, such as 0.017 s steps at 60 Hz, average out; gaps are left out).
+    NaN without two increasing times."""
     steps = np.diff(times)
     steps = steps[np.isfinite(steps) & (steps > 0)]
-    rate = 1.0 / float(np.median(steps)) if steps.size else np.nan
-    if bad_rate(rate):
-        raise MocapFormatError(header.path, f"header DataRate={header.metadata['data_rate']} is not a rate, and the "
-                                            "Time column cannot give one (fewer than two increasing times)", 3)
-    warnings.warn(f"{header.path}:3: header DataRate={header.metadata['data_rate']} is not a rate (> 0 Hz); "
-                  f"using {rate:.6g} Hz, the Time column's median step, as OpenSim goes by the times",
-                  OsimcalWarning, stacklevel=4)
+    if not steps.size:
+        return np.nan
+    median = np.median(steps)
+    return 1.0 / float(steps[(steps > 0.5 * median) & (steps < 1.5 * median)].mean())
+
+
+RATE_TOLERANCE = 0.01
+"""Relative difference of the header's DataRate from the Time column's rate that is reported."""
+
+
+def _rate_from_times(header: TrcHeader, times) -> TrcHeader:
+    """The header with the rate (Hz) of the first rows' median time step, and a warning saying so,
+    when its DataRate is not a rate (0, negative, not a number) or disagrees with the times by more
+    than RATE_TOLERANCE: OpenSim's IK and filters (Storage) go by the Time column."""
+    rate = _times_rate(times)
+    given = header.metadata["data_rate"]
+    if not np.isfinite(header.rate):
+        if bad_rate(rate):
+            raise MocapFormatError(header.path, f"header DataRate={given} is not a rate, and the "
+                                                "Time column cannot give one (fewer than two increasing times)", 3)
+        why = "is not a rate (> 0 Hz)"
+    elif bad_rate(rate) or abs(rate - header.rate) <= RATE_TOLERANCE * rate:
+        return header
+    else:
+        why = f"disagrees with the Time column (mean step {1 / rate:.6g} s, {rate:.6g} Hz)"
+    warnings.warn(f"{header.path}:3: header DataRate={given} {why}; using {rate:.6g} Hz, the Time column's "
+                  "rate, as OpenSim goes by the times (filters and outputs use it)", OsimcalWarning, stacklevel=4)
     return dataclasses.replace(header, rate=rate)
 
 
@@ -348,7 +369,7 @@ def iter_trc_chunks(path, chunk_frames: int = DEFAULT_CHUNK):
             if not rows:
                 break
             values = _parse_rows(rows, header)
-            if not np.isfinite(header.rate):
+            if total == 0:
                 header = _rate_from_times(header, values[:, 1])
             chunk = _chunk_trajectories(values, rows, header, last_time)
             last_time = float(chunk.times[-1])

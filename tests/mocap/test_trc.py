@@ -249,3 +249,32 @@ def test_reads_what_opensim_reads_and_refuses_what_it_refuses(tmp_path, osim, na
     path = tmp_path / "v.trc"
     path.write_bytes(_VARIANTS[name].encode())
     assert_reads_as_opensim(osim, path)
+
+
+def test_a_header_rate_that_disagrees_with_the_times_gives_way_to_them(tmp_path):
+    """DataRate 50 over 0.01 s steps: the Time column's 100 Hz is used (OpenSim's IK and filters go
+    by the times), with a warning naming the file, both rates and the one used; a 6 Hz filter is
+    then a 6 Hz filter (with 50 Hz it cut at 12 Hz), and the output header says 100."""
+    from osimcal.mocap.convert import convert_trial
+    from osimcal.mocap.filtering import lowpass
+
+    t = np.arange(200) / 100.0
+    xyz = np.stack([1000 + 50 * np.sin(2 * np.pi * 12 * t), 900 + 20 * np.sin(2 * np.pi * 1 * t), 0 * t + 5], axis=1)
+    path = _write(tmp_path, trc_text(["A"], trc_rows(xyz), rate=50), name="rate50.trc")
+    with pytest.warns(OsimcalWarning, match=r"rate50\.trc:3: header DataRate=50 disagrees with the Time column "
+                                            r"\(mean step 0\.01 s, 100 Hz\); using 100 Hz"):
+        trial = read_trc(path)
+    assert trial.rate == pytest.approx(100.0)
+    out = tmp_path / "out.trc"
+    with pytest.warns(OsimcalWarning, match="DataRate=50 disagrees"):
+        convert_trial(path, out, filter_hz=6.0)
+    filtered = read_trc(out)
+    assert filtered.rate == pytest.approx(100.0)
+    np.testing.assert_allclose(filtered.positions, lowpass(trial.positions, 100.0, 6.0), atol=2e-6)
+    assert np.ptp(filtered.positions[20:-20, 0, 0]) < 0.05 * np.ptp(trial.positions[:, 0, 0])  # 12 Hz is gone (at 50 Hz: halved)
+
+
+def test_rounded_times_agree_with_their_rate(shared, recwarn):
+    """gait2392's 60 Hz times are rounded to 0.017 / 0.016 s steps: no rate warning."""
+    assert read_trc(shared("gait2392", "subject01_walk1.trc")).rate == 60.0
+    assert not [w for w in recwarn if "DataRate" in str(w.message)]
