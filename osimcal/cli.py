@@ -21,6 +21,7 @@ __all__ = ["main", "build_parser"]
 EXIT_BAD_INPUT = 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that went away
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+KEEP_PREFIX_HELP = "keep Subject: label prefixes (S1:RASI), for a trial whose subjects or objects share labels"
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -204,7 +205,7 @@ def _cmd_ik(args) -> int:
     model = load_model(model_path, markers=args.markers)
     base = setup.tasks.marker_weights if setup is not None and setup.tasks.marker_weights else None
     weights = _weights_over(base, model.marker_names, args.weight)
-    trial = read_markers(trial_path, rotate=args.rotate)
+    trial = read_markers(trial_path, rotate=args.rotate, strip_prefix=not args.keep_prefix)
     if weights is not None:
         _check_tracked(weights, model, trial, "--weight" if args.weight else f"{setup.path}: <IKTaskSet>")
     tasks = setup.tasks.coordinate_tasks if setup else ()
@@ -242,6 +243,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
     p.add_argument("--weight", action="append", metavar="MARKER=W", help="weight of one marker (repeat); the others keep theirs (the setup's IKTaskSet, else 1); W=0 leaves the marker out")
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
+    p.add_argument("--keep-prefix", action="store_true", help=KEEP_PREFIX_HELP)
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
     p.set_defaults(func=_cmd_ik)
 
@@ -492,7 +494,7 @@ def _cmd_convert(args) -> int:
         from .mocap.convert import convert_trial
 
         done = convert_trial(args.input, args.output, rotate=args.rotate, filter_hz=args.filter, fill_gaps=args.fill_gaps,
-                             mapping=args.mapping, keep_unlabelled=args.keep_unlabelled)
+                             mapping=args.mapping, keep_unlabelled=args.keep_unlabelled, strip_prefix=not args.keep_prefix)
         extra = f", {done.filter_hz:g} Hz low-pass" if done.filter_hz else ""
         extra += f", {done.gaps_filled} gap samples filled" if done.gaps_filled else ""
         extra += f", {len(done.dropped)} unlabelled points left out (--keep-unlabelled keeps them)" if done.dropped else ""
@@ -536,6 +538,7 @@ def _add_convert(sub) -> None:
     p.add_argument("--mapping", default=None, help="TOML file mapping lab labels to model marker names")
     p.add_argument("--keep-unlabelled", action="store_true",
                    help="keep a .c3d's unlabelled points (Vicon's *49, ...), left out by default")
+    p.add_argument("--keep-prefix", action="store_true", help=KEEP_PREFIX_HELP)
     m = p.add_argument_group("models (.osim input)")
     m.add_argument("--motion", default=None, help="(.glb) coordinates (.mot/.sto) to pose the model; without --frame, an animation")
     m.add_argument("--frame", type=int, default=None, metavar="K", help="(.glb) row K (0-based) of --motion, or frame K of --markers")

@@ -20,7 +20,7 @@ from ..errors import ConfigError, MocapFormatError
 from .c3d import read_c3d
 from .filtering import fill_gaps as _fill_gaps
 from .filtering import lowpass
-from .matching import match_markers, read_mapping
+from .matching import match_markers, read_mapping, resolve_labels
 from .trajectories import MarkerTrajectories, check_vertical, lab_rotation
 from .trc import DEFAULT_CHUNK, TrcWriter, count_trc_frames, iter_trc_chunks, read_trc_arrays
 
@@ -46,11 +46,13 @@ class ConvertSummary:
 
 
 def _output_names(names, mapping, source: str) -> list[str]:
-    """Names after renaming by `mapping` (unmapped markers keep theirs); errors name the markers."""
+    """Names after renaming by `mapping` (unmapped markers keep theirs); errors name the markers.
+    A mapping key may be a label as in the file, before its ``Subject:`` prefix was stripped."""
     if not mapping:
         return list(names)
+    mapping = resolve_labels(mapping, names)
     targets = [mapping.get(n, n) for n in names]
-    match = match_markers(names, list(dict.fromkeys(targets)), mapping, strip_prefix=False)
+    match = match_markers(names, list(dict.fromkeys([*targets, *mapping.values()])), mapping, strip_prefix=False)
     renamed = {d: m for d, m in match.pairs}
     if len(renamed) != len(names):
         raise ConfigError(f"{source}: the mapping leaves markers without a name: "
@@ -73,17 +75,18 @@ def _stream_trc(input, output, R, mapping, chunk_frames) -> ConvertSummary:
     return ConvertSummary(str(output), n_frames, len(names), R.tolist(), None, 0, True)
 
 
-def _load_whole(input):
+def _load_whole(input, strip_prefix=True):
     """(times, names, writable positions (N, M, 3) m, rate, metadata) in one buffer."""
     if Path(input).suffix.lower() == ".c3d":
-        traj = read_c3d(input)
+        traj = read_c3d(input, strip_prefix=strip_prefix)
         return np.array(traj.times), traj.names, np.array(traj.positions), traj.rate, traj.metadata
     times, positions, first = read_trc_arrays(input)
     return times, first.names, positions, first.rate, first.metadata
 
 
-def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, keep_unlabelled=True) -> ConvertSummary:
-    times, names, positions, rate, meta = _load_whole(input)
+def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, keep_unlabelled=True,
+                   strip_prefix=True) -> ConvertSummary:
+    times, names, positions, rate, meta = _load_whole(input, strip_prefix)
     dropped = () if keep_unlabelled else tuple(n for n in meta.get("unlabelled", ()) if n in names)
     if dropped:
         keep = [i for i, n in enumerate(names) if n not in dropped]
@@ -114,7 +117,7 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
 
 
 def convert_trial(input, output, *, rotate=None, filter_hz=None, fill_gaps=0, mapping=None, keep_unlabelled: bool = True,
-                  chunk_frames: int = DEFAULT_CHUNK) -> ConvertSummary:
+                  chunk_frames: int = DEFAULT_CHUNK, strip_prefix: bool = True) -> ConvertSummary:
     """Convert `input` (.c3d or .trc) to the .trc `output` in mm.
 
     Parameters
@@ -126,6 +129,7 @@ def convert_trial(input, output, *, rotate=None, filter_hz=None, fill_gaps=0, ma
     mapping : {lab label: new name} or a TOML mapping file; unmapped markers keep their names.
     keep_unlabelled : False leaves out a .c3d's unlabelled points (``metadata['unlabelled']``,
         Vicon's ``*49``...); the CLI's default, ``--keep-unlabelled`` keeps them.
+    strip_prefix : drop a .c3d's ``Subject:`` label prefixes (False: ``--keep-prefix``).
 
     Returns a ConvertSummary. Raises MocapFormatError / ConfigError (naming the file) before
     anything is written.
@@ -149,4 +153,4 @@ def convert_trial(input, output, *, rotate=None, filter_hz=None, fill_gaps=0, ma
         raise ConfigError(f"--filter must be a cut-off > 0 Hz, got {filter_hz}")
     if suffix == ".trc" and not filter_hz and not fill_gaps:
         return _stream_trc(input, output, R, mapping, chunk_frames)
-    return _convert_whole(input, output, R, filter_hz, int(fill_gaps), mapping, chunk_frames, keep_unlabelled)
+    return _convert_whole(input, output, R, filter_hz, int(fill_gaps), mapping, chunk_frames, keep_unlabelled, strip_prefix)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ConfigError
-from .trajectories import MarkerTrajectories, strip_subject_prefix
+from .trajectories import KEEP_PREFIX, MarkerTrajectories, strip_subject_prefix
 
 __all__ = ["MarkerMatch", "match_markers", "apply_match", "read_mapping"]
 
@@ -86,6 +86,17 @@ class MarkerMatch:
         return "\n".join(lines)
 
 
+def resolve_labels(mapping: dict, names) -> dict:
+    """`mapping` with each key that is not one of `names` but is a ``Subject:`` label of one
+    (``Daphnee:ASISr`` for ``ASISr``, the prefix stripped when the trial was read) replaced by it."""
+    names = set(names)
+    out = {}
+    for key, value in mapping.items():
+        bare = strip_subject_prefix(key)[0]
+        out[bare if key not in names and bare in names else key] = value
+    return out
+
+
 def match_markers(data_names, model_names, mapping=None, strip_prefix: bool = True,
                   case_insensitive: bool = False) -> MarkerMatch:
     """Pair data marker names with model marker names.
@@ -108,11 +119,12 @@ def match_markers(data_names, model_names, mapping=None, strip_prefix: bool = Tr
     if len(bare) != len(set(data_names)):
         stripped = [strip_subject_prefix(d)[0] for d in data_names]
         dups = sorted({b for b in stripped if stripped.count(b) > 1})
-        raise ConfigError(f"stripping subject prefixes makes data markers equal ({', '.join(dups)}); "
-                          "use strip_prefix=False")
+        raise ConfigError(f"stripping subject prefixes makes data markers equal ({', '.join(dups)}): "
+                          f"{KEEP_PREFIX}")
     model_set = set(model_names)
     if strip_prefix:
         mapping = {strip_subject_prefix(k)[0]: v for k, v in mapping.items()}
+    mapping = resolve_labels(mapping, bare)
 
     no_data = sorted(k for k in mapping if k not in bare)
     no_model = sorted(v for v in mapping.values() if v not in model_set)

@@ -40,6 +40,9 @@ def _freeze(obj, **attributes) -> None:
         object.__setattr__(obj, name, value)
 
 
+KEEP_PREFIX = "keep the prefixes with --keep-prefix (convert, ik; strip_prefix=False in Python)"
+
+
 def strip_subject_prefix(name: str) -> tuple[str, str]:
     """Split a Vicon label ``'Subject:LASI'`` into (``'LASI'``, ``'Subject'``); no prefix -> ''."""
     prefix, sep, bare = name.rpartition(":")
@@ -53,9 +56,13 @@ def strip_prefixes(names, path) -> tuple[list[str], list[str]]:
     bare = [b for b, _ in split]
     if len(set(bare)) != len(bare):
         dups = sorted({b for b in bare if bare.count(b) > 1})
-        raise MocapFormatError(path, f"stripping subject prefixes makes labels equal ({', '.join(dups[:8])}); "
-                                     "read with strip_prefix=False")
-    return bare, sorted({p for _, p in split if p})
+        raise MocapFormatError(path, f"stripping subject prefixes makes labels equal ({', '.join(dups[:8])}): two "
+                                     f"subjects or objects share them; {KEEP_PREFIX}")
+    prefixes = sorted({p for _, p in split if p})
+    if len(prefixes) > 1:
+        warnings.warn(f"{path}: the markers of {len(prefixes)} subjects or objects ({', '.join(prefixes)}) are read as "
+                      "one trial, their prefixes stripped", OsimcalWarning, stacklevel=3)
+    return bare, prefixes
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,7 +10,7 @@ from osimcal.mocap.convert import convert_trial
 from osimcal.mocap.trajectories import MarkerTrajectories
 from osimcal.mocap.trc import write_trc
 
-from .helpers import trc_rows, trc_text
+from .helpers import trc_rows, trc_text, write_c3d
 
 
 def _only(directory):
@@ -133,3 +133,44 @@ def test_conversion_errors_write_nothing(tmp_path):
     with pytest.raises(ConfigError, match="Nyquist"):
         convert_trial(path, tmp_path / "o.trc", filter_hz=80)
     assert _only(tmp_path) == ["in.trc"]
+
+
+def _two_subjects(tmp_path):
+    """A c3d of two subjects S1 and S2 sharing the labels RASI and LASI (50 frames, mm, Y up)."""
+    path = tmp_path / "twosub.c3d"
+    xyz = np.tile(np.array([[100.0, 900, 100], [100, 900, -100], [600, 900, 100], [600, 900, -100]]), (50, 1, 1))
+    write_c3d(path, ["S1:RASI", "S1:LASI", "S2:RASI", "S2:LASI"], xyz)
+    return path
+
+
+def test_subjects_that_share_labels_convert_with_keep_prefix(tmp_path, capsys):
+    """Without --keep-prefix the labels collide: the error names the CLI option (qa21 12a)."""
+    path, out = _two_subjects(tmp_path), tmp_path / "two.trc"
+    assert cli.main(["convert", str(path), "-o", str(out)]) == 2
+    assert "makes labels equal (LASI, RASI)" in capsys.readouterr().err and not out.exists()
+    assert cli.main(["convert", str(path), "-o", str(out), "--keep-prefix"]) == 0
+    assert read_trc(out).names == ("S1:RASI", "S1:LASI", "S2:RASI", "S2:LASI")
+    with pytest.raises(MocapFormatError, match="keep the prefixes with --keep-prefix"):
+        read_c3d(path)
+
+
+def test_a_mapping_may_name_the_full_label(tmp_path):
+    """'Sub:A' as in the file maps the marker read as 'A' (prefix stripped); a key the trial does not
+    have is named without a word about a model, which convert does not have (qa21 12b)."""
+    path = tmp_path / "sub.c3d"
+    write_c3d(path, ["Sub:A", "Sub:B"], np.tile(np.array([[0.0, 900, 0], [0, 1000, 0]]), (20, 1, 1)))
+    out = tmp_path / "out.trc"
+    convert_trial(path, out, mapping={"Sub:A": "RASI", "B": "LASI"})
+    assert read_trc(out).names == ("RASI", "LASI")
+    with pytest.raises(ConfigError, match="names data markers the trial does not have: Other:C") as info:
+        convert_trial(path, out, mapping={"Other:C": "RASI"})
+    assert "model" not in str(info.value)
+
+
+def test_markers_of_several_subjects_are_noted(tmp_path):
+    """A person and a box in one c3d (Vicon.c3d's Daphnee: and boite:): read as one trial, said (qa21 12c)."""
+    path = tmp_path / "two.c3d"
+    write_c3d(path, ["Daphnee:A", "boite:B"], np.tile(np.array([[0.0, 900, 0], [0, 100, 0]]), (20, 1, 1)))
+    with pytest.warns(OsimcalWarning, match=r"two\.c3d: the markers of 2 subjects or objects \(Daphnee, boite\) "
+                                            "are read as one trial"):
+        assert read_c3d(path).names == ("A", "B")
