@@ -371,23 +371,30 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
 
 def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -> dict:
     """The intervals of the final geometry (`osimcal.calibration.intervals`): the posterior with
-    poses that repeat counted once, plus the skin that follows the pose (`osimcal.calibration.skin`),
-    with the bootstrap's resamples when asked for."""
+    poses that repeat counted once, plus the skin that follows the pose (`osimcal.calibration.skin`)
+    and what the ties assume (`osimcal.calibration.ties`), with the bootstrap's resamples when asked for."""
     from .intervals import bootstrap_intervals, posterior_intervals, repeat_covariance, trial_repeats
     from .skin import skin_covariance
+    from .ties import TIE_SD, tie_covariance
 
     precision = run.precision(final_problem, theta, q_fit)
     repeats = trial_repeats(run, ik, pairs)
     dynamic = np.array([run.trial_names[t] != run.static for t in pairs[:, 0]])
-    skin, skin_summary = skin_covariance(final_problem, theta, run.model, q_fit, free=run.coordinate_bounds()[0], dynamic=dynamic,
-                                         precision=precision)
-    covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats) + skin
+    free = run.coordinate_bounds()[0]
+    skin, skin_summary = skin_covariance(final_problem, theta, run.model, q_fit, free=free, dynamic=dynamic, precision=precision)
+    ties, tied = tie_covariance(final_problem, theta, run.model, q_fit, run.params, free=free, declared=run.options.tied,
+                                detected=run.detected, precision=precision)
+    systematic = skin + ties  # what no resample of the frames can show
+    covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats) + systematic
     intervals = posterior_intervals(run, theta, precision, status, covariance)
     if run.options.bootstrap:
-        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance, skin)
+        intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance, systematic)
     intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
     intervals["skin"] = skin_summary
+    intervals["ties"] = {"sd": TIE_SD, "follows": tied}
     intervals["method"] += f", and the skin that follows the pose ({100 * skin_summary['pose_share']:.0f} % of the marker noise)"
+    if tied:
+        intervals["method"] += f", and the ties (each tied segment's factor within {100 * TIE_SD:.0f} % SD of the one it follows)"
     return intervals
 
 

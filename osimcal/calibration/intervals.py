@@ -25,7 +25,8 @@ carry the same strides.
 Soft tissue that follows the pose also biases the estimate, the same way in every resample: the
 part of it the geometry absorbs leaves no residual (`osimcal.calibration.skin`). Its covariance,
 from the share of the noise that follows the angles, is added to the posterior's and to the
-resamples' (`bootstrap_intervals`' `skin`).
+resamples' (`bootstrap_intervals`' `systematic`). So is what the ties assume: a tied segment
+scaled as its parent moves the measured factors beside it (`osimcal.calibration.ties`).
 
 A length that is not measured (it follows another segment's factor, `identifiability`) gets no
 interval. Every interval is the estimate +- 1.96 SD.
@@ -172,12 +173,13 @@ def _resample_pairs(run, fitted, blocks, rng):
     return np.concatenate(pairs)
 
 
-def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem, covariance=None, skin=None) -> dict:
+def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, final_problem, covariance=None, systematic=None) -> dict:
     """The final geometric stage re-solved on `run.options.bootstrap` resamples of the frames it
     was fitted on (`fitted`, (trial, frame) pairs), from the converged coordinates: each
-    quantity's variance is the resamples' plus the prior's share of the posterior and the skin's
-    (`skin`, (n, n), `osimcal.calibration.skin`), at least the posterior's (or `covariance`'s,
-    `repeat_covariance` + the skin's; module docstring)."""
+    quantity's variance is the resamples' plus the prior's share of the posterior and what no
+    resample can show (`systematic`, (n, n): the skin's, `osimcal.calibration.skin`, and the
+    ties', `osimcal.calibration.ties`), at least the posterior's (or `covariance`'s,
+    `repeat_covariance` + the systematic part; module docstring)."""
     rng = np.random.default_rng(run.options.seed + 7919)
     blocks = run.correlation_lengths(current, ik, np.unique(fitted[:, 0]))
     samples = []
@@ -198,7 +200,7 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
         report.step("bootstrap", b + 1, run.options.bootstrap)
     samples = np.array(samples)
     C = posterior_covariance(precision)
-    bias = C @ _prior_precision(final_problem, theta) @ C + (0.0 if skin is None else skin)
+    bias = C @ _prior_precision(final_problem, theta) @ C + (0.0 if systematic is None else systematic)
     values = _resampled_values(run, samples)
     floor = C if covariance is None else covariance
 

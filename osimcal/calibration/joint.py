@@ -182,6 +182,14 @@ def scaled_jacobians(problem: Stage1Problem, theta, model, q, *, free, precision
     return s, J_t, J_q, A_inv, posterior_covariance(S)
 
 
+def pose_eliminated(J_t, J_q, A_inv, JtV, JqV) -> np.ndarray:
+    """(n_t, J) K^T V for residual directions V (F, 3M, J), K = J_t - J_q A^-1 J_q^T J_t the
+    pose-eliminated Jacobian (`scaled_jacobians`' parts), from JtV = sum_f J_t^T V (n_t, J) and
+    JqV = J_q^T V per frame (F, n_q, J): how the geometry's normal equations see them once each
+    frame's pose has taken its share."""
+    return JtV - np.einsum("fxq,fxt,fqj->tj", J_q, J_t, A_inv @ JqV, optimize=True)
+
+
 def joint_leverage(problem: Stage1Problem, theta, model, q, *, free) -> np.ndarray:
     """(F, M) the leverage of each marker's residuals (summed over its axes) in the joint problem
     at (theta, q) (`residual_leverages`). The leverages sum to the effective number of parameters

@@ -39,7 +39,7 @@ import numpy as np
 from ..kinematics.forward import kinematic_state
 from ..model.types import GROUND
 from .geometry import scaled_model
-from .joint import residual_leverages, scaled_jacobians
+from .joint import pose_eliminated, residual_leverages, scaled_jacobians
 from .stage1 import prior_parts
 
 __all__ = ["adjacent_coordinates", "skin_covariance"]
@@ -105,9 +105,8 @@ def _moments(s, J_t, J_q, A_inv, C, markers, b, omega):
         JtB[:, js] = np.einsum("fit,fji->tj", J_t4[:, m], b[:, js])
         BtB[np.ix_(js, js)] = np.einsum("fji,fki->jk", b[:, js], b[:, js])
         Btr[js] = np.einsum("fji,fi->j", b[:, js], r[:, m])
-    W = A_inv @ JqB  # (F, n_q, J)
-    V = JtB - np.einsum("fxq,fxt,fqj->tj", J_q, J_t, W, optimize=True)
-    G = BtB - np.einsum("fqj,fqk->jk", JqB, W, optimize=True) - V.T @ C @ V
+    V = pose_eliminated(J_t, J_q, A_inv, JtB, JqB)
+    G = BtB - np.einsum("fqj,fqk->jk", JqB, A_inv @ JqB, optimize=True) - V.T @ C @ V
     nu = 3.0 * (omega[:, None] * s.present).sum() - residual_leverages(J_t, J_q, A_inv, C, omega).sum()
     return G, V, Btr, float((r**2).sum()), float(nu)
 
