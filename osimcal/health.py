@@ -28,6 +28,7 @@ __all__ = [
     "UNTRUSTWORTHY_EXIT",
     "calibration_health",
     "ik_health",
+    "undetermined_counts",
     "verdict",
     "outliers",
     "OUTLIER_Z",
@@ -152,7 +153,7 @@ def median_tilt(result) -> float | None:
 
 def ik_health(result, what: str = "IK") -> dict:
     """Verdict on one `IKResult`: its mean marker distance, its failed frames, whether its frames
-    settled and whether the model stands."""
+    settled, whether measured markers determine its coordinates and whether the model stands."""
     ok = ~np.asarray(result.failed)
     errors = np.asarray(result.errors)[ok]
     errors = errors[np.isfinite(errors)]
@@ -160,9 +161,40 @@ def ik_health(result, what: str = "IK") -> dict:
     checks = {"mean_error": _mean_error_check(mean, what),
               "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))},
                                                     {what: getattr(result, "empty_frames", (0, 0))}),
-              "settled": _settled_check(result, what)}
+              "settled": _settled_check(result, what),
+              "determined": _determined_check({what: (undetermined_counts(result), int(ok.size))})}
     upright = _upright_check(getattr(result, "root_body", None), median_tilt(result), what)
     return verdict({"upright": upright, **checks} if upright else checks)  # first: it explains the others
+
+
+def undetermined_counts(result) -> dict:
+    """{coordinate: frames} of an `IKResult`'s coordinates that no measured marker determines in
+    some frames (`IKResult.undetermined`)."""
+    return {c: int(np.sum(m)) for c, m in (getattr(result, "undetermined", None) or {}).items() if np.any(m)}
+
+
+def _determined_check(trials: dict) -> dict:
+    """trials: {name: ({coordinate: frames no marker with data moves it}, frames)}. A coordinate
+    held so in more than FAILED_FRAMES_LIMIT of a trial's frames fails (there its angles are not
+    measured, as in a failed frame); in fewer frames it is a caution."""
+    def listed(counts, frames):
+        items = sorted(counts.items(), key=lambda t: -t[1])
+        return ", ".join(f"{c} {k} of {frames}" for c, k in items[:8]) + (f", and {len(items) - 8} more" if len(items) > 8 else "")
+    problems, cautions = [], []
+    for name, (counts, frames) in trials.items():
+        bad = {c: k for c, k in counts.items() if frames and k / frames > FAILED_FRAMES_LIMIT}
+        if bad:
+            problems.append(f"{name}: {len(bad)} coordinate{'s' if len(bad) != 1 else ''} not determined by any measured "
+                            f"marker in more than {100 * FAILED_FRAMES_LIMIT:.0f} % of the frames (frames: {listed(bad, frames)}): "
+                            "held at their last determined value or default there, not measured (markers without data?)")
+        elif counts:
+            cautions.append(f"{name}: coordinates not determined by any measured marker in some frames "
+                            f"(frames: {listed(counts, frames)}): held at their last determined value there")
+    out = _check(not problems, "; ".join(problems), frames={n: c for n, (c, _) in trials.items()},
+                 limit_fraction=FAILED_FRAMES_LIMIT)
+    if out["ok"] and cautions:
+        out["caution"] = "; ".join(cautions)
+    return out
 
 
 def _settled_check(result, what: str) -> dict:
@@ -279,7 +311,7 @@ def calibration_health(summary: dict) -> dict:
     """Verdict on a calibration from its summary (calibration.json's content): the final mean
     marker distance, the change from the uniformly scaled start, the segment factors (band and
     bounds), the starting scale against the height, the polish's convergence, and the IK of every
-    trial (failed frames)."""
+    trial (failed frames, coordinates no measured marker determines)."""
     start, final, same_frames = _history_errors(summary)
     trials = {n: r.get("mean_marker_distance_m") for n, r in (summary.get("ik") or {}).items()}
     checks = {"mean_error": _mean_error_check(final, "calibration", trials)}
@@ -304,6 +336,7 @@ def calibration_health(summary: dict) -> dict:
     if ik:
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()},
                                                         {n: r.get("empty_frames", (0, 0)) for n, r in ik.items()})
+        checks["determined"] = _determined_check({f"trial {n}": (r.get("undetermined", {}), r.get("frames", 0)) for n, r in ik.items()})
         lying = {n: r for n, r in ik.items() if r.get("root_tilt_deg") is not None}
         if lying:
             name, worst = max(lying.items(), key=lambda item: item[1]["root_tilt_deg"])

@@ -19,6 +19,7 @@ from ..validate import check_trial_size
 from .setup import CoordinateTask
 from .solver import SETTINGS, IKProblem, marker_errors
 from .continuity import JUMP_LIMIT
+from .coverage import determined, marker_columns, tied
 from .trial import solve_trial, solve_warm
 
 __all__ = ["IKResult", "build_problem", "inverse_kinematics", "write_marker_errors", "MIN_MARKERS"]
@@ -45,6 +46,9 @@ class IKResult:
     orientation (`osimcal.health.root_tilt`; the health's "upright" check).
     empty_frames (start, end): frames with no marker at all at the trial's start and end, left out
     (not failures of the IK; OpenSim's IK tool writes them with the pose of the frame before).
+    undetermined {coordinate: (N,) bool}: the frames where a coordinate that the tracked markers
+    move is moved by none with data (failed frames not counted): there it is held at its last
+    determined value, or its default (`osimcal.ik.coverage.hold`), not measured.
     """
 
     times: np.ndarray
@@ -61,6 +65,7 @@ class IKResult:
     root_body: str | None = None
     tilt_deg: np.ndarray | None = None
     empty_frames: tuple = (0, 0)
+    undetermined: dict = field(default_factory=dict)
 
     @property
     def health(self) -> dict:
@@ -85,7 +90,9 @@ class IKResult:
 
     def summary(self) -> str:
         ok = ~self.failed
-        per_marker = np.nanmean(self.errors[ok], axis=0) if ok.any() else np.full(len(self.marker_names), np.nan)
+        seen = np.isfinite(self.errors[ok])
+        with np.errstate(invalid="ignore", divide="ignore"):  # a marker seen only in failed frames: NaN
+            per_marker = np.where(seen, self.errors[ok], 0.0).sum(axis=0) / seen.sum(axis=0)
         worst = int(np.nanargmax(per_marker)) if np.isfinite(per_marker).any() else 0
         head = f"IK: {len(self.times)} frames, {len(self.marker_names)} markers, {int(self.failed.sum())} failed frames"
         if any(self.empty_frames):
@@ -97,7 +104,7 @@ class IKResult:
             f"  marker RMS: mean {1000 * np.nanmean(self.rms[ok]):.2f} mm, worst frame {1000 * np.nanmax(self.rms[ok]):.2f} mm;"
             f" largest single error {1000 * np.nanmax(self.max_error[ok]):.2f} mm",
             f"  worst marker: {self.marker_names[worst]} (mean {1000 * per_marker[worst]:.2f} mm)",
-        ] + self._continuity_lines()
+        ] + self._continuity_lines() + self._undetermined_lines()
         return "\n".join(lines + [f"  note: {n}" for n in self.notes])
 
     def _continuity_lines(self) -> list[str]:
@@ -112,6 +119,24 @@ class IKResult:
         elif self.jumps is not None:
             lines.append(f"  continuity: no coordinate jumps more than {limit}")
         return lines
+
+
+    def _undetermined_lines(self, limit: int = 8) -> list[str]:
+        if not self.undetermined:
+            return []
+        n = len(self.times)
+        counts = sorted(((int(m.sum()), c) for c, m in self.undetermined.items()), key=lambda t: -t[0])
+        shown = ", ".join(f"{c} {k} of {n} frames ({_ranges(self.undetermined[c])})" for k, c in counts[:limit])
+        more = f", and {len(counts) - limit} more" if len(counts) > limit else ""
+        return [f"  not determined (no marker with data moves them; held at their last determined value or default): "
+                f"{len(counts)} coordinate{'s' if len(counts) != 1 else ''}: {shown}{more}"]
+
+
+def _ranges(mask, limit: int = 4) -> str:
+    """'50-99, 120' for the frames in mask (at most `limit` runs, then '...')."""
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=int), 0]))
+    runs = [f"{a}-{b - 1}" if b - a > 1 else f"{a}" for a, b in zip(edges[::2], edges[1::2])]
+    return ", ".join(runs[:limit]) + (", ..." if len(runs) > limit else "")
 
 
 def _frame_list(times, mask, limit: int = 8) -> str:
@@ -151,15 +176,20 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
     return tracked, notes
 
 
-def _unobserved(model, markers, free) -> list[str]:
-    """Names of free coordinates that move none of the tracked markers (in the default pose)."""
-    from ..kinematics.forward import kinematic_state, marker_arrays, markers_from_state, point_jacobian
+def _with_data(trial: MarkerTrajectories, names) -> tuple[list, list]:
+    """(names with data in some frame, names with data in none) of `names` (trial markers)."""
+    empty = np.isnan(trial.select(list(names)).positions[..., 0]).all(axis=0) if names else np.zeros(0, bool)
+    return [n for n, e in zip(names, empty) if not e], [n for n, e in zip(names, empty) if e]
 
-    bodies, local = marker_arrays(model, markers)
-    state = kinematic_state(model, model.default_q[None], jacobian=True)
-    J = point_jacobian(state, bodies, markers_from_state(state, bodies, local))[0]
-    moves = np.abs(J).max(axis=(0, 1)) > 1e-12
-    return [model.coordinates[i].name for i, f, m in zip(model.independent, free, moves) if f and not m]
+
+def _coverage(model, problem: IKProblem, intended) -> tuple[np.ndarray, list]:
+    """(expected (F,): the free columns some intended marker (tracked, with data or not) moves,
+    or a task or constraint determines; names of the free coordinates not expected: the marker
+    set does not see them, they stay at their defaults)."""
+    free = np.flatnonzero(problem.free)
+    bodies = [model.markers[model.marker_index(n)].body for n in intended]
+    expected = marker_columns(model, bodies, free).any(axis=0) | tied(problem)
+    return expected, [model.coordinates[model.independent[c]].name for c, e in zip(free, expected) if not e]
 
 
 def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tasks=(), coordinate_values=None,
@@ -169,8 +199,21 @@ def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tas
     weights : {marker name: weight} (only these are tracked) or None (all common markers, 1).
     coordinate_tasks : `CoordinateTask`s; from_file tasks take `coordinate_values` (N, n_coordinates).
     """
+    problem, notes, _ = _build_problem(model, trial, weights, coordinate_tasks, coordinate_values, constraint_weight)
+    return problem, notes
+
+
+def _build_problem(model, trial, weights, coordinate_tasks, coordinate_values, constraint_weight):
+    """`build_problem`, and the free columns the tracked markers would determine with data in
+    every frame (`_coverage`)."""
     tracked, notes = _tracked_markers(model, trial, weights)
-    names = [n for n in model.marker_names if n in tracked]
+    intended = [n for n in model.marker_names if n in tracked]
+    names, empty = _with_data(trial, intended)
+    if empty:
+        notes.append(f"marker{'s' if len(empty) > 1 else ''} {', '.join(empty)}: no data in any frame (not tracked)")
+    if not names:
+        raise ConfigError(f"{trial.source or 'trial'}: none of the {len(intended)} markers the model and the trial "
+                          "share has data in any frame")
     markers = np.array([model.marker_index(n) for n in names], dtype=int)
     targets = trial.select(names).positions
     ind = list(model.independent)
@@ -197,9 +240,6 @@ def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tas
         index.append(ind.index(full_i))
         values.append(v)
         task_w.append(task.weight)
-    blind = _unobserved(model, markers, free)
-    if blind:
-        notes.append(f"coordinates no tracked marker moves (held at their start values): {', '.join(blind)}")
     problem = IKProblem(
         model=model,
         markers=markers,
@@ -214,7 +254,10 @@ def build_problem(model, trial: MarkerTrajectories, weights=None, coordinate_tas
         task_weights=np.array(task_w, dtype=float),
         constraint_weight=float(constraint_weight),
     )
-    return problem, notes
+    expected, blind = _coverage(model, problem, intended)
+    if blind:
+        notes.append(f"coordinates no tracked marker moves (held at their default values): {', '.join(blind)}")
+    return problem, notes, expected
 
 
 def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coordinate_tasks=(),
@@ -266,7 +309,7 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
         q_file = coordinates_from_motion(model, table)
         coordinate_values = np.stack([np.interp(trial.times, table.times, q_file[:, i]) for i in range(q_file.shape[1])], axis=1)
     tasks = [t if isinstance(t, CoordinateTask) else CoordinateTask(*t) for t in coordinate_tasks]
-    problem, notes = build_problem(model, trial, weights, tasks, coordinate_values, constraint_weight)
+    problem, notes, expected = _build_problem(model, trial, weights, tasks, coordinate_values, constraint_weight)
     for note in () if quiet else notes:
         warnings.warn(note, OsimcalWarning, stacklevel=2)
     settings = dataclasses.replace(SETTINGS, tolerance=tolerance, max_iterations=max_iterations)
@@ -286,10 +329,13 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     if failed.any() and not quiet:
         warnings.warn(f"{int(failed.sum())} frames have fewer than {MIN_MARKERS} tracked markers and are marked as failed", OsimcalWarning, stacklevel=2)
     q = problem.full(u)
+    blank = ~determined(problem) & expected & ~failed[:, None]
+    free = np.asarray(model.independent)[problem.free]
+    undetermined = {model.coordinates[c].name: blank[:, f] for f, c in enumerate(free) if blank[:, f].any()}
     root, tilt = root_tilt(model, q)
     return IKResult(trial.times.copy(), q, tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, solution.cost, solution.iterations, tuple(notes),
-                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty)
+                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty, undetermined)
 
 
 def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:

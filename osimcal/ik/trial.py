@@ -3,7 +3,8 @@
 Coarse to fine: anchor frames far apart are solved without a warm start (`starts`), then every
 `stride`-th frame (unless the trial is short), then all frames, each level in batches started
 from a cubic interpolation of the level above. Then `continuity.repair` looks for frames in
-another basin than their neighbours.
+another basin than their neighbours. Coordinates no measured marker determines in a frame are
+held (`coverage.hold`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from .angles import continuous_angles
 from .continuity import JUMP_LIMIT, distinct_frames, joint_jumps, repair
+from .coverage import determined, hold
 from .solver import SETTINGS, IKProblem, solve_batch
 from .starts import solve_robust
 
@@ -64,8 +66,10 @@ def _solve_level(problem, u, cost, iterations, solved, frames, chunk, progress, 
 
 
 def _finish(problem, u, cost, iterations, settings) -> TrialSolution:
+    mask = determined(problem)
+    u = hold(problem, u, mask)  # coordinates no marker sees: never the drift of their starts
     u, cost, iterations, unsettled = repair(problem, u, cost, iterations, settings.max_iterations, settings)
-    u = continuous_angles(problem, u)
+    u = hold(problem, continuous_angles(problem, u), mask)
     return TrialSolution(u, cost, iterations, unsettled, joint_jumps(problem, u) > JUMP_LIMIT)
 
 
