@@ -9,8 +9,9 @@ Conventions used throughout
   cancel: X_G_C = X_G_B @ X_B_C, and p_G = X_G_B @ p_B.
 
 The public API (imported on first use, so that ``import osimcal`` stays fast):
-`load_model`, `write_model`, `read_markers`, `inverse_kinematics`, `scale` (per-body factors),
-`uniform_scale`, `calibrate`, `write_calibration`.
+`load_model`, `write_model`, `read_markers`, `inverse_kinematics`, `write_ik` (its .mot and
+marker-error .sto, as the CLI's `ik` writes them), `scale` (per-body factors), `uniform_scale`,
+`run_scale_setup`, `calibrate`, `write_calibration`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ _EXPORTS = {
     "write_model": ("osimcal.model.write", "write_model"),
     "read_markers": ("osimcal.mocap", "read_markers"),
     "inverse_kinematics": ("osimcal.ik", "inverse_kinematics"),
+    "write_ik": ("osimcal.ik", "write_ik_outputs"),
     "scale": ("osimcal.scaling", "scale_model"),
     "uniform_scale": ("osimcal.scaling", "uniform_scale"),
     "run_scale_setup": ("osimcal.scaling", "run_scale_setup"),

@@ -354,7 +354,10 @@ def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
 
 
 def write_ik_outputs(model, result: IKResult, motion_path, errors_path=None, *, inputs=()) -> list[Path]:
-    """Write the .mot (and the marker-error .sto); returns the paths written."""
+    """Write an IK result as the CLI's `ik` does (`osimcal.write_ik`): the coordinates as an
+    OpenSim .mot at `motion_path` (rotational in degrees, every model coordinate) and, when
+    `errors_path` is given, the marker errors .sto (`write_marker_errors`); `inputs`: paths
+    never to overwrite. Returns the paths written."""
     write_coordinates(motion_path, model, result.times, result.q, inputs=inputs)
     written = [Path(motion_path)]
     if errors_path is not None:
