@@ -31,7 +31,15 @@ def _summary(**changes):
 def test_a_sound_calibration_is_trustworthy():
     health = calibration_health(_summary())
     assert health["trustworthy"] and health["problems"] == []
-    assert set(health["checks"]) == {"mean_error", "improvement", "factor_band", "factor_bounds", "failed_frames"}
+    assert set(health["checks"]) == {"mean_error", "improvement", "factor_band", "factor_bounds", "failed_frames", "determined"}
+
+
+def test_a_coordinate_no_marker_determines_fails_over_five_percent_of_a_trial():
+    held = calibration_health(_summary(ik={"t": {"frames": 100, "failed_frames": 0, "undetermined": {"knee_angle_r": 6}}}))
+    assert not held["trustworthy"] and "trial t: 1 coordinate not determined" in held["problems"][0]
+    assert "knee_angle_r 6 of 100" in held["problems"][0]
+    few = calibration_health(_summary(ik={"t": {"frames": 100, "failed_frames": 0, "undetermined": {"knee_angle_r": 5}}}))
+    assert few["trustworthy"] and any("knee_angle_r 5 of 100" in c for c in few["cautions"])
 
 
 @pytest.mark.parametrize("changes,check,words", [
