@@ -627,7 +627,10 @@ def _cmd_report(args) -> int:
 
     from .report import write_report
 
-    report = write_report(args.outdir, compare=args.compare, references=_parse_references(args.reference))
+    report = write_report(args.outdir, compare=args.compare, references=_parse_references(args.reference),
+                          recorded=not getattr(args, "fresh", False))
+    if report.reused:
+        print(f"report: as the previous report of {args.outdir} (report_inputs.json; --fresh: without): {', '.join(report.reused)}")
     if report.verdict and not report.verdict["trustworthy"] and getattr(args, "show_verdict", True):
         print("report: NOT TRUSTWORTHY:\n" + "\n".join(f"  - {line}" for line in report.verdict["lines"]), file=sys.stderr)
     for problem in report.problems:
@@ -663,6 +666,9 @@ def _add_report(sub) -> None:
                                                     "mm when the header says so, e.g. 'name,length_mm'; 1 mm to 3 m) for epsilon_n")
     p.add_argument("--reference", action="append", metavar="[LABEL=]MODEL.osim",
                    help="a model to compare lengths with, side by side (OpenSim's scaled model, a true subject; repeat)")
+    p.add_argument("--fresh", action="store_true",
+                   help="leave out the reference models and comparison of the folder's previous report (report_inputs.json), "
+                        "which a report run without --reference / --compare reuses")
     p.set_defaults(func=_cmd_report)
 
 

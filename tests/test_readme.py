@@ -102,6 +102,11 @@ def test_pip_install_runs_the_default_job_from_any_folder(clone, tmp_path):
     installed = _bash(f"'{venv}/bin/python' -c 'import osimcal, pathlib; print(pathlib.Path(osimcal.__file__).parent)'", tmp_path)
     package = Path(installed.stdout.strip())
     assert (package / "shipped" / "osim" / "wholebody.osim").is_file() and not str(package).startswith(str(clone))
+    # report run again on the folder gives the run's own report: the truth columns the default job asked for too
+    lengths = elsewhere / "osimcal_output" / "sample_calibration" / "report_lengths.csv"
+    first = lengths.read_text()
+    _bash(f"'{venv}/bin/osimcal' -q report osimcal_output/sample_calibration", elsewhere)
+    assert "truth_mm" in first.splitlines()[0] and "minus_truth_mm" in first.splitlines()[0] and lengths.read_text() == first
     # the run is refused a second time into the same folder, and says how to replace it
     again = subprocess.run(["bash", "-c", f"'{venv}/bin/osimcal' -q calibrate --bootstrap 0"], cwd=elsewhere, capture_output=True,
                            text=True, timeout=600, env=ENV)

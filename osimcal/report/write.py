@@ -1,6 +1,7 @@
 """`write_report(outdir)`: read an output folder's files and write report.md, report.html
-(self-contained, with its 3D view), report_<table>.csv and report_<plot>.png into it (each
-atomically; the files of an earlier report that this one does not write are removed)."""
+(self-contained, with its 3D view), report_<table>.csv, report_<plot>.png and the record of its
+inputs (report_inputs.json) into it (each atomically; the files of an earlier report that this
+one does not write are removed)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from ..atomic import atomic_write
 from ..errors import ConfigError, OsimcalError
 from ..health import calibration_health, outliers
 from . import plots
+from .inputs import INPUTS_FILE, inputs_text, recorded_inputs
 from .lengths import gather_lengths, read_compare, reference_lengths
 from .render import Section, html_page, markdown
 from .results import read_results
@@ -37,6 +39,7 @@ class Report:
     written: list = field(default_factory=list)
     problems: list = field(default_factory=list)
     verdict: dict | None = None  # {"trustworthy": bool, "lines": [why not, cautions]} of the calibrations' health
+    reused: list = field(default_factory=list)  # the inputs taken from the previous report's record ("--reference truth=...")
 
 
 def _overview(results, judged: dict) -> Table:
@@ -202,33 +205,41 @@ def _sections(results, compare, compare_path, problems, references):
 def _own_files(outdir: Path) -> set:
     """The files in `outdir` named as a report names its tables and plots (another file named
     report_*, such as a user's report_reference.csv, is not the report's to delete)."""
-    names = {f"report_{key}.csv" for key in TABLE_KEYS} | set(PLOT_FILES.values())
+    names = {f"report_{key}.csv" for key in TABLE_KEYS} | set(PLOT_FILES.values()) | {INPUTS_FILE}
     per_trial = [p for p in outdir.glob("report_*.png") if p.name.startswith(("report_angles_", "report_heatmap_"))]
     return {outdir / name for name in names if (outdir / name).exists()} | set(per_trial)
 
 
-def write_report(outdir, *, compare=None, references=None) -> Report:
+def write_report(outdir, *, compare=None, references=None, recorded: bool = True) -> Report:
     """Write the report of the calibrations in `outdir`; `compare`: a CSV of reference lengths
     (see `osimcal.report.lengths.read_compare`) for epsilon_n, every name a length of the
     calibrations (ConfigError naming the file otherwise); `references`: {label: .osim} models
-    whose lengths are shown side by side (a scaled model of OpenSim's, a true subject).
+    whose lengths are shown side by side (a scaled model of OpenSim's, a true subject). Both are
+    recorded in the folder (report_inputs.json); with `recorded`, those not given are the ones
+    the folder's previous report recorded, so that a rerun gives the same report.
     Everything is rendered before the first file is written; a folder without a readable
     calibration is an OsimcalError giving the causes, and nothing there is written or removed."""
     outdir = Path(outdir)
     results = read_results(outdir)
     if not results.calibrations:
         raise OsimcalError(f"{outdir}: no calibration results to report (nothing written): " + "; ".join(results.problems))
+    old_references, old_compare, problems = recorded_inputs(outdir, references=recorded and not references,
+                                                            compare=recorded and not compare)
+    reused = [f"--reference {label}={path}" for label, path in old_references.items()]
+    reused += [f"--compare {old_compare}"] if old_compare else []
+    references, compare = references or old_references, compare or old_compare
     reference = read_compare(compare) if compare else None
-    models = reference_lengths(references or {})
-    problems = list(results.problems) + [p for c in results.calibrations for p in c.problems]
-    report = Report(outdir)
+    models = reference_lengths(references)
+    problems += list(results.problems) + [p for c in results.calibrations for p in c.problems]
+    report = Report(outdir, reused=reused)
     sections, tables, images, scene = _sections(results, reference, compare, problems, models)
     verdict = sections[0]
     report.verdict = {"trustworthy": verdict.verdict, "lines": list(verdict.bullets)}
     title = f"osimcal calibration report: {outdir.resolve().name}"
-    inputs = ([compare] if compare else []) + list((references or {}).values())
+    inputs = ([compare] if compare else []) + list(references.values())
     outputs = {outdir / "report.md": markdown(title, sections),
-               outdir / "report.html": html_page(title, sections, images, scene=scene)}
+               outdir / "report.html": html_page(title, sections, images, scene=scene),
+               outdir / INPUTS_FILE: inputs_text(outdir, references, compare)}
     outputs.update({outdir / f"report_{t.key}.csv": csv_text(t) for t in tables.values()})
     for path, text in outputs.items():
         with atomic_write(path, inputs=inputs) as handle:

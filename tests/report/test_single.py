@@ -4,6 +4,7 @@ the static trial, one calibration): gait2392 names, bootstrap intervals, every t
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,3 +81,37 @@ def test_lengths_beside_opensims_scaled_model(gait_outdir, tmp_path, shared, cap
     for row in rows.values():
         assert float(row["minus_opensim_mm"]) == pytest.approx(float(row["walk1+walk2_mm"]) - float(row["opensim_mm"]), abs=1e-4)
     assert "opensim (mm)" in (out / "report.html").read_text()
+
+
+def test_a_rerun_gives_the_report_with_the_references_it_had(gait_outdir, tmp_path, shared, capsys):
+    """report --reference opensim=...: recorded in report_inputs.json (a path relative to the folder); `report OUTDIR`
+    again keeps the opensim columns (once they were dropped, as the default job's truth); --fresh leaves them out; a
+    moved folder whose recorded model is no longer there says so and reports without it."""
+    import shutil
+
+    from osimcal import cli
+
+    out = tmp_path / "a" / "out"
+    shutil.copytree(gait_outdir, out)
+    scaled = shared("gait2392", "OutputReference", "subject01_simbody.osim")
+    assert cli.main(["report", str(out), "--reference", f"opensim={scaled}"]) == 0
+    first = read_csv(out / "report_lengths.csv")
+    recorded = json.loads((out / "report_inputs.json").read_text())["references"]["opensim"]
+    assert not Path(recorded).is_absolute() and (out / recorded).resolve() == scaled.resolve(), recorded
+    capsys.readouterr()
+    assert cli.main(["report", str(out)]) == 0
+    assert "as the previous report" in capsys.readouterr().out
+    again = read_csv(out / "report_lengths.csv")
+    assert list(again[0]) == list(first[0]) and "opensim_mm" in again[0] and "minus_opensim_mm" in again[0]
+    for a, b in zip(first, again):
+        assert a["length"] == b["length"] and float(a["opensim_mm"]) == pytest.approx(float(b["opensim_mm"]), abs=1e-9)
+    assert cli.main(["report", str(out), "--fresh"]) == 0
+    assert "opensim_mm" not in read_csv(out / "report_lengths.csv")[0]
+    assert cli.main(["report", str(out), "--reference", f"opensim={scaled}"]) == 0
+    moved = tmp_path / "b" / "c" / "out"
+    shutil.copytree(out, moved)
+    capsys.readouterr()
+    assert cli.main(["report", str(moved)]) == 0
+    err = capsys.readouterr().err
+    assert "reference model 'opensim'" in err and "is gone" in err and "--reference" in err, err
+    assert "opensim_mm" not in read_csv(moved / "report_lengths.csv")[0]
