@@ -57,6 +57,10 @@ def _parser(sub, name: str, help: str, example: str, description: str | None = N
     return p
 
 
+def _add_overwrite(p) -> None:
+    p.add_argument("--overwrite", action="store_true", help="replace outputs that exist already (refused otherwise)")
+
+
 def _cmd_info(args) -> int:
     import json
 
@@ -124,7 +128,9 @@ def _cmd_fk(args) -> int:
     from .kinematics.motion import coordinates_from_motion
     from .mocap import MarkerTrajectories, read_motion, write_trc
     from .model import load_model
+    from .output_folder import check_new_files
 
+    check_new_files([args.output], overwrite=args.overwrite)
     model = load_model(args.model, markers=args.markers)
     if not model.markers:
         raise OsimcalError(f"{args.model}: the model has no markers (attach a marker set with --markers)")
@@ -147,6 +153,7 @@ def _add_fk(sub) -> None:
     p.add_argument("motion", help="coordinates (.mot/.sto; degrees or radians as its header says)")
     p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach")
     p.add_argument("-o", "--output", required=True, help="output .trc")
+    _add_overwrite(p)
     p.set_defaults(func=_cmd_fk)
 
 
@@ -189,6 +196,7 @@ def _cmd_ik(args) -> int:
     from .ik.setup import setup_file
     from .mocap import read_markers
     from .model import load_model
+    from .output_folder import check_new_files
 
     setup = read_ik_setup(args.setup) if args.setup else None
     model_path = args.model or (setup_file(setup, "model_file") if setup else None)
@@ -199,6 +207,7 @@ def _cmd_ik(args) -> int:
                                                                            ("<output_motion_file>", output)) if v is None) + "; " if setup else ""
         raise OsimcalError(f"{where}ik needs a model, a trial and an output (-o), on the command line or in --setup")
     _check_ik_outputs(args, setup, output, errors)
+    check_new_files([output, errors], overwrite=args.overwrite)
     start, end = args.start, args.end
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
@@ -245,6 +254,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
     p.add_argument("--keep-prefix", action="store_true", help=KEEP_PREFIX_HELP)
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
+    _add_overwrite(p)
     p.set_defaults(func=_cmd_ik)
 
 
@@ -489,7 +499,10 @@ def _cmd_convert(args) -> int:
     """Dispatch `osimcal convert` on the input suffix: motion capture -> .trc, models -> models."""
     from pathlib import Path
 
+    from .output_folder import check_new_files
+
     suffix = Path(args.input).suffix.lower()
+    check_new_files([args.output], overwrite=args.overwrite)
     if suffix in (".c3d", ".trc"):
         from .mocap.convert import convert_trial
 
@@ -549,6 +562,7 @@ def _add_convert(sub) -> None:
     m.add_argument("--allow-missing-meshes", action="store_true", help="warn about mesh files not found and leave them out, instead of failing")
     m.add_argument("--bake-meshes", choices=("vtp", "stl", "obj"), default=None,
                    help="(.osim) write meshes scaled by their scale_factors into Geometry/ beside the output (scale_factors become 1 1 1)")
+    _add_overwrite(p)
     p.set_defaults(func=_cmd_convert)
 
 
@@ -558,7 +572,9 @@ def _cmd_scale(args) -> int:
 
     from .model import load_model
     from .model.write import write_model
+    from .output_folder import check_new_files
     from .scaling import run_scale_setup, uniform_scale
+    from .scaling.tool import output_files
     from .scaling.rules import check_mass
     from .scaling.uniform import check_height, measure_height
 
@@ -566,11 +582,14 @@ def _cmd_scale(args) -> int:
         if args.height is not None or args.model_height is not None or args.geometry:
             raise OsimcalError("scale --setup scales by the setup's measurements and manual scales: drop --height / "
                                "--model-height / --geometry (they are for uniform scaling)")
-        run = run_scale_setup(_scale_setup(args), output_dir=args.output, set_defaults=args.set_defaults)
+        setup = _scale_setup(args)
+        check_new_files(output_files(setup, args.output), overwrite=args.overwrite)
+        run = run_scale_setup(setup, output_dir=args.output, set_defaults=args.set_defaults)
         print(run.summary())
         return 0
     if not args.model or args.height is None or not args.output:
         raise OsimcalError("scale needs MODEL --height H -o SCALED.osim, or --setup Setup_Scale.xml")
+    check_new_files([args.output], overwrite=args.overwrite)
     check_height(args.height)
     check_mass(args.mass)
     model = load_model(args.model, markers=args.markers)
@@ -617,6 +636,7 @@ def _add_scale(sub) -> None:
     p.add_argument("--geometry", action="append", metavar="DIR", help="mesh folder for measuring the model height (repeat)")
     p.add_argument("--setup", help="OpenSim ScaleTool setup .xml: measurements, manual scales, marker placement")
     p.add_argument("--set-defaults", action="store_true", help="write the static pose as the placed model's default coordinates")
+    _add_overwrite(p)
     p.set_defaults(func=_cmd_scale)
 
 

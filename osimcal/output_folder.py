@@ -1,6 +1,7 @@
 """An output folder that holds one run: a run never writes into a non-empty folder unless told
 to replace it (``--overwrite``), and then the previous run is replaced as a whole, only once the
-new one has finished.
+new one has finished. Commands that write files rather than a folder follow the same rule
+(`check_new_files`): an existing output is replaced only with ``--overwrite``.
 
 `claim_output_folder` yields a staging folder beside the target (same parent, so paths relative
 to it are those of the target). When the block succeeds the staging folder takes the target's
@@ -17,7 +18,7 @@ from pathlib import Path
 from . import janitor
 from .errors import ConfigError
 
-__all__ = ["claim_output_folder", "RUN_MARKERS"]
+__all__ = ["claim_output_folder", "check_new_files", "RUN_MARKERS"]
 
 #: files that show a folder holds an osimcal run (itself or one level down, as --cross writes)
 RUN_MARKERS = ("calibration.json", "setup_calibrate.xml", "calibration_failed.txt", "report.md")
@@ -54,6 +55,16 @@ def check_output_folder(folder, *, overwrite: bool = False, inputs=()) -> None:
     if inside:
         raise ConfigError(f"--overwrite would delete inputs of this run inside {folder}: {', '.join(inside)}; "
                           "move them out first or choose another folder with -o")
+
+
+def check_new_files(paths, *, overwrite: bool = False) -> None:
+    """The same policy for a command that writes files (ik, fk, scale, convert): ConfigError
+    naming the output files of `paths` (None entries ignored) that exist already, unless
+    `overwrite`. Call it before any work, so that a refusal touches nothing."""
+    existing = [str(p) for p in paths if p is not None and Path(p).exists()]
+    if existing and not overwrite:
+        more = f" (and {', '.join(existing[1:])})" if existing[1:] else ""
+        raise ConfigError(f"output {existing[0]}{more} exists already: choose another name, or pass --overwrite to replace it")
 
 
 @contextlib.contextmanager

@@ -156,3 +156,45 @@ def test_ik_setup_outputs_as_opensim_writes_them(shared, tmp_path, capsys):
     assert cli.main(["-q", "ik", "--setup", str(_arm26_setup(shared, quiet, report_errors="false"))]) == 0
     assert sorted(p.relative_to(quiet).as_posix() for p in quiet.rglob("*") if p.is_file()) == ["motion/arm_ik.mot", "setup_ik.xml"]
     capsys.readouterr()
+
+
+def _writing_commands(shared, tmp_path: Path) -> dict:
+    """{name: (argv, outputs)} of every command that writes files (calibrate's folder has its own test)."""
+    arm, trial = shared("arm26", "arm26.osim"), shared("arm26", "arm26_elbow_flex.trc")
+    motion = shared("arm26", "OutputReference", "arm26_InverseKinematics.mot")
+    scale_setup = shared("gait2392", "subject01_Setup_Scale.xml")
+    scaled = tmp_path / "scaled"
+    return {
+        "ik": (["ik", arm, trial, "--end", "0.1", "-o", tmp_path / "a.mot", "--errors", tmp_path / "a.sto"],
+               [tmp_path / "a.mot", tmp_path / "a.sto"]),
+        "ik --setup": (["ik", "--setup", _arm26_setup(shared, tmp_path, report_errors=None), "--end", "0.1"],
+                       [tmp_path / "motion" / "arm_ik.mot", tmp_path / "results" / "elbow_ik_marker_errors.sto"]),
+        "fk": (["fk", arm, motion, "-o", tmp_path / "fk.trc"], [tmp_path / "fk.trc"]),
+        "scale": (["scale", arm, "--height", "1.8", "--model-height", "1.5", "-o", tmp_path / "u.osim"], [tmp_path / "u.osim"]),
+        "scale --setup": (["scale", "--setup", scale_setup, "-o", scaled],
+                          [scaled / n for n in ("subject01_scaledOnly.osim", "subject01_scaleSet_applied.xml",
+                                                "subject01_static_output.mot", "subject01_simbody.osim")]),
+        "convert": (["convert", trial, "-o", tmp_path / "c.trc"], [tmp_path / "c.trc"]),
+        "convert .glb": (["convert", arm, "-o", tmp_path / "arm.glb", "--allow-missing-meshes"], [tmp_path / "arm.glb"]),
+    }
+
+
+@pytest.mark.parametrize("command", ["ik", "ik --setup", "fk", "scale", "scale --setup", "convert", "convert .glb"])
+def test_an_existing_output_is_replaced_only_with_overwrite(shared, tmp_path, capsys, command):
+    """The output-folder policy for every command that writes files: a second run into the same outputs is exit 2
+    naming the file and --overwrite, and touches nothing (once scale --setup and ik replaced them); --overwrite replaces."""
+    argv, outputs = _writing_commands(shared, tmp_path)[command]
+    argv = ["-q", *map(str, argv)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli.main(argv) == 0
+        assert all(p.is_file() for p in outputs), outputs
+        for p in outputs:
+            p.write_bytes(b"a previous run")
+        capsys.readouterr()
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"output {outputs[0]}" in err and "--overwrite" in err, err
+        assert all(p.read_bytes() == b"a previous run" for p in outputs)
+        assert cli.main([*argv, "--overwrite"]) == 0
+    assert all(p.read_bytes() != b"a previous run" for p in outputs)

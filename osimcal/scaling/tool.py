@@ -30,7 +30,7 @@ from .placement import place_markers
 from .rules import scale_model
 from .setup import ScaleSetup, read_scale_setup
 
-__all__ = ["ScaleRun", "run_scale_setup", "write_scale_set", "write_marker_set"]
+__all__ = ["ScaleRun", "run_scale_setup", "output_files", "write_scale_set", "write_marker_set"]
 
 
 @dataclass
@@ -176,14 +176,19 @@ def run_scale_setup(setup, *, output_dir=None, set_defaults: bool = False, write
     return run
 
 
+def output_files(setup: ScaleSetup, output_dir=None) -> list:
+    """The files `run_scale_setup(setup, output_dir=...)` writes (paths)."""
+    dest = lambda p: _destination(setup, p, output_dir)  # noqa: E731
+    scaler = (setup.output_model_file, setup.output_scale_file) if setup.scaler_apply else ()
+    placer = (setup.output_motion_file, setup.placed_model_file, setup.output_marker_file) if setup.placer_apply else ()
+    return [dest(p) for p in (*scaler, *placer) if p is not None]
+
+
 def _write_outputs(run: ScaleRun, output_dir) -> None:
     setup = run.setup
     inputs = setup.input_files
     dest = lambda p: _destination(setup, p, output_dir)  # noqa: E731
-    targets = [p for p in (dest(setup.output_model_file) if setup.scaler_apply else None,
-                           dest(setup.output_scale_file) if setup.scaler_apply else None,
-                           *(dest(p) for p in (setup.output_motion_file, setup.placed_model_file, setup.output_marker_file)
-                             if run.placement is not None)) if p is not None]
+    targets = output_files(setup, output_dir)
     if len({Path(p).resolve() for p in targets}) != len(targets):
         raise ConfigError(f"{setup.path}: two outputs have the same file name: {', '.join(str(p) for p in targets)}")
     if setup.scaler_apply:
