@@ -220,7 +220,7 @@ def _cmd_ik(args) -> int:
     tasks = setup.tasks.coordinate_tasks if setup else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
     result = inverse_kinematics(model, trial, weights, start=start, end=end, coordinate_tasks=tasks,
-                                coordinate_file=coordinate_file, rotate=args.rotate,
+                                coordinate_file=coordinate_file,
                                 progress=_frame_counter(_display(args), "IK"),
                                 constraint_weight=setup.constraint_weight if setup else float("inf"))
     inputs = [p for p in (model_path, trial_path, args.markers, args.setup) if p]

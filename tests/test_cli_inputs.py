@@ -9,6 +9,7 @@ import re
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from osimcal.cli import main
@@ -213,3 +214,29 @@ def test_scale_setup_with_an_unassigned_model_takes_model_on_the_command_line(tm
     assert not (tmp_path / "none").exists() and a.marker_names == b.marker_names and len(a.markers) == 39
     q = np.zeros((1, len(a.coordinates)))
     np.testing.assert_allclose(a.marker_positions(q), b.marker_positions(q), atol=1e-9)
+
+
+def test_ik_rotate_turns_the_lab_as_convert_and_calibrate_do(tmp_path, capsys):
+    """ik --rotate zup on the Z-up throw1.c3d solves the same motion as ik on the trial rotated by convert --rotate zup
+    (one rotation, osimcal.mocap.lab_rotation, serves ik, convert and calibrate); inverse_kinematics refuses a rotation
+    it cannot apply (a trial already read) instead of ignoring it, as it did for the CLI's rotate=."""
+    from osimcal.ik import inverse_kinematics
+    from osimcal.mocap import read_motion
+    from osimcal.model import load_model
+
+    c3d, model = MODELS / "sample" / "throw1.c3d", MODELS / "osim" / "wholebody.osim"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        trial = read_markers(c3d)
+        window = ["--start", str(trial.times[0]), "--end", str(trial.times[0] + 0.05)]
+        assert main(["-q", "convert", str(c3d), "--rotate", "zup", "-o", str(tmp_path / "rotated.trc")]) == 0
+        assert main(["-q", "ik", str(model), str(c3d), "--rotate", "zup", *window, "-o", str(tmp_path / "a.mot")]) == 0
+        assert main(["-q", "ik", str(model), str(tmp_path / "rotated.trc"), *window, "-o", str(tmp_path / "b.mot")]) == 0
+        with pytest.raises(ValueError, match="rotate applies to a trial read from a path"):
+            inverse_kinematics(load_model(model), trial, rotate="zup")
+    a, b = read_motion(tmp_path / "a.mot"), read_motion(tmp_path / "b.mot")
+    assert a.columns == b.columns and a.n_rows == b.n_rows >= 5
+    for name in a.columns:
+        np.testing.assert_allclose(a.column(name), b.column(name), atol=1e-3, err_msg=name)  # deg / m, .trc precision
+    assert np.ptp(a.column("pelvis_ty")) < 0.5 and np.mean(a.column("pelvis_ty")) > 0.5, "upright in OpenSim's Y-up frame"
+

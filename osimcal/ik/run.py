@@ -274,7 +274,8 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     start, end : time window in s (inclusive); None for the trial's ends.
     coordinate_tasks : IK coordinate tasks (`osimcal.ik.setup.CoordinateTask`).
     coordinate_file : .mot/.sto giving the from_file task values.
-    rotate : lab-to-model rotation spec for a path `trial` (see `osimcal.mocap.lab_rotation`).
+    rotate : lab-to-model rotation spec for a path `trial` (see `osimcal.mocap.lab_rotation`);
+        ValueError with a `MarkerTrajectories` (read it rotated instead).
     progress : callable(done, total) for progress display.
     stride : coarse-pass frame stride (default: about 0.1 s of frames).
     initial : (N, n_coordinates) starting coordinates for every frame (a previous solution);
@@ -292,6 +293,9 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     """
     if not isinstance(trial, MarkerTrajectories):
         trial = read_markers(trial, rotate=rotate)
+    elif rotate is not None:
+        raise ValueError("rotate applies to a trial read from a path: rotate a MarkerTrajectories when reading it "
+                         "(osimcal.mocap.read_markers(path, rotate=...))")
     if not quiet:
         check_trial_size(model, trial)
         check_vertical(trial, NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
