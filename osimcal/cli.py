@@ -192,13 +192,13 @@ def _check_ik_outputs(args, setup, output, errors) -> None:
 def _cmd_ik(args) -> int:
     from pathlib import Path
 
-    from .ik import inverse_kinematics, read_ik_setup, write_ik_outputs
-    from .ik.setup import setup_file
+    from .ik import inverse_kinematics, write_ik_outputs
+    from .ik.setup import read_task_set, setup_file
     from .mocap import read_markers
     from .model import load_model
     from .output_folder import check_new_files
 
-    setup = read_ik_setup(args.setup) if args.setup else None
+    setup = _read_ik_setup(args.setup) if args.setup else None
     model_path = args.model or (setup_file(setup, "model_file") if setup else None)
     trial_path = args.trial or (setup_file(setup, "marker_file") if setup else None)
     output, errors = _ik_outputs(args, setup)
@@ -212,18 +212,19 @@ def _cmd_ik(args) -> int:
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
     model = load_model(model_path, markers=args.markers)
-    base = setup.tasks.marker_weights if setup is not None and setup.tasks.marker_weights else None
+    task_set, task_source = (read_task_set(args.tasks), args.tasks) if args.tasks else (setup.tasks if setup else None, args.setup)
+    base = task_set.marker_weights if task_set is not None and task_set.marker_weights else None
     weights = _weights_over(base, model.marker_names, args.weight)
     trial = read_markers(trial_path, rotate=args.rotate, strip_prefix=not args.keep_prefix)
     if weights is not None:
-        _check_tracked(weights, model, trial, "--weight" if args.weight else f"{setup.path}: <IKTaskSet>")
-    tasks = setup.tasks.coordinate_tasks if setup else ()
+        _check_tracked(weights, model, trial, "--weight" if args.weight else f"{task_source}: <IKTaskSet>")
+    tasks = task_set.coordinate_tasks if task_set else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
     result = inverse_kinematics(model, trial, weights, start=start, end=end, coordinate_tasks=tasks,
                                 coordinate_file=coordinate_file,
                                 progress=_frame_counter(_display(args), "IK"),
                                 constraint_weight=setup.constraint_weight if setup else float("inf"))
-    inputs = [p for p in (model_path, trial_path, args.markers, args.setup) if p]
+    inputs = [p for p in (model_path, trial_path, args.markers, args.setup, args.tasks) if p]
     written = write_ik_outputs(model, result, output, errors, inputs=inputs)
     health = result.health
     lines = _verdict_lines(health)
@@ -233,6 +234,23 @@ def _cmd_ik(args) -> int:
     for path in written:
         print(f"wrote {Path(path)}")
     return _health_exit(args, health)
+
+
+def _read_ik_setup(path):
+    """`read_ik_setup(path)`; a task set file given as the setup is told to go to --tasks."""
+    from .errors import OsimParseError
+    from .ik import read_ik_setup
+    from .model.parse import document_element
+
+    try:
+        return read_ik_setup(path)
+    except OsimParseError as exc:
+        try:
+            document_element(path, "IKTaskSet", "")
+        except OsimParseError:
+            raise exc from None
+        raise OsimParseError(path, "is an IKTaskSet, not an IK setup (<InverseKinematicsTool>): give it with --tasks "
+                                   "(osimcal ik MODEL TRIAL --tasks TASKS.xml -o OUT.mot)") from None
 
 
 def _add_ik(sub) -> None:
@@ -247,6 +265,8 @@ def _add_ik(sub) -> None:
     p.add_argument("-o", "--output", help="output .mot (degrees for rotational coordinates)")
     p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach to the model")
     p.add_argument("--setup", help="OpenSim InverseKinematicsTool setup .xml (weights, tasks, time range, files)")
+    p.add_argument("--tasks", metavar="TASKS.xml", help="OpenSim IKTaskSet .xml (marker weights, coordinate tasks), "
+                                                        "in place of the setup's <IKTaskSet>")
     p.add_argument("--start", type=float, help="first time (s)")
     p.add_argument("--end", type=float, help="last time (s)")
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")

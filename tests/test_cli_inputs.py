@@ -240,3 +240,35 @@ def test_ik_rotate_turns_the_lab_as_convert_and_calibrate_do(tmp_path, capsys):
         np.testing.assert_allclose(a.column(name), b.column(name), atol=1e-3, err_msg=name)  # deg / m, .trc precision
     assert np.ptp(a.column("pelvis_ty")) < 0.5 and np.mean(a.column("pelvis_ty")) > 0.5, "upright in OpenSim's Y-up frame"
 
+
+def test_ik_tasks_reads_an_iktaskset_file(tmp_path, capsys, shared):
+    """ik --tasks ik_tasks_walk.xml (walk3d's task set, no IK setup): the same motion as an IK setup that names the task
+    set (<IKTaskSet file=...>, as OpenSim reads it); its unapplied markers are not tracked; the file given as --setup
+    says to use --tasks; a broken task set names its file and line."""
+    from osimcal.mocap import read_motion
+
+    folder = shared("corpus", "opensim-core", "walk3d")
+    model, trial, tasks = folder / "subject_walk_scaled.osim", folder / "markers_walk.trc", folder / "ik_tasks_walk.xml"
+    setup = tmp_path / "setup_ik.xml"
+    setup.write_text(f'<OpenSimDocument Version="40000"><InverseKinematicsTool name="w"><model_file>{model}</model_file>'
+                     f'<marker_file>{trial}</marker_file><IKTaskSet file="{tasks}"/><time_range>0 0.2</time_range>'
+                     '<report_errors>false</report_errors></InverseKinematicsTool></OpenSimDocument>')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        assert main(["-q", "ik", str(model), str(trial), "--tasks", str(tasks), "--end", "0.2", "-o", str(tmp_path / "a.mot"),
+                     "--errors", str(tmp_path / "a.sto")]) == 0
+        assert main(["-q", "ik", "--setup", str(setup), "-o", str(tmp_path / "b.mot")]) == 0
+        a, b = read_motion(tmp_path / "a.mot"), read_motion(tmp_path / "b.mot")
+        assert a.columns == b.columns and a.n_rows == b.n_rows == 21
+        np.testing.assert_allclose(a.values, b.values, atol=1e-9)
+        tracked = read_motion(tmp_path / "a.sto").columns
+        assert "R.Shoulder" in tracked and "R.Biceps" not in tracked, tracked  # <apply>false</apply> in the task set
+        capsys.readouterr()
+        assert main(["-q", "ik", str(model), str(trial), "--setup", str(tasks), "-o", str(tmp_path / "c.mot")]) == 2
+        assert f"{tasks}: is an IKTaskSet, not an IK setup" in capsys.readouterr().err
+        broken = tmp_path / "broken_tasks.xml"
+        broken.write_text(tasks.read_text().replace("</IKMarkerTask>", "</IKMarkerTsk>", 1))
+        assert main(["-q", "ik", str(model), str(trial), "--tasks", str(broken), "-o", str(tmp_path / "d.mot")]) == 2
+        err = capsys.readouterr().err
+        assert re.search(rf"{re.escape(str(broken))}:\d+: malformed XML", err), err
+    assert not (tmp_path / "c.mot").exists() and not (tmp_path / "d.mot").exists()
