@@ -80,8 +80,8 @@ def run_osimcal(setup: Path, out: Path, env: dict) -> tuple[float, float]:
     out.unlink(missing_ok=True)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "osimcal", "-q", "ik", "--setup", str(setup), "-o", str(out)], env=env,
-                          capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "osimcal", "-q", "ik", "--setup", str(setup), "-o", str(out),
+                           "--overwrite"], env=env, capture_output=True, text=True)  # the errors file of the last run
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 3):
