@@ -130,7 +130,7 @@ def _cmd_fk(args) -> int:
     from .model import load_model
     from .output_folder import check_new_files
 
-    check_new_files([args.output], overwrite=args.overwrite)
+    check_new_files([args.output], overwrite=args.overwrite, inputs=[args.model, args.motion, args.markers])
     model = load_model(args.model, markers=args.markers)
     if not model.markers:
         raise OsimcalError(f"{args.model}: the model has no markers (attach a marker set with --markers)")
@@ -207,7 +207,8 @@ def _cmd_ik(args) -> int:
                                                                            ("<output_motion_file>", output)) if v is None) + "; " if setup else ""
         raise OsimcalError(f"{where}ik needs a model, a trial and an output (-o), on the command line or in --setup")
     _check_ik_outputs(args, setup, output, errors)
-    check_new_files([output, errors], overwrite=args.overwrite)
+    check_new_files([output, errors], overwrite=args.overwrite,
+                    inputs=[model_path, trial_path, args.markers, args.setup, args.tasks])
     start, end = args.start, args.end
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
@@ -270,7 +271,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--start", type=float, help="first time (s)")
     p.add_argument("--end", type=float, help="last time (s)")
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
-    p.add_argument("--weight", action="append", metavar="MARKER=W", help="weight of one marker (repeat); the others keep theirs (the setup's IKTaskSet, else 1); W=0 leaves the marker out")
+    p.add_argument("--weight", action="append", metavar="MARKER=W", help="weight of one marker (repeat); the others keep theirs (the --tasks or setup's IKTaskSet, else 1); W=0 leaves the marker out")
     p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
     p.add_argument("--keep-prefix", action="store_true", help=KEEP_PREFIX_HELP)
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
@@ -522,7 +523,7 @@ def _cmd_convert(args) -> int:
     from .output_folder import check_new_files
 
     suffix = Path(args.input).suffix.lower()
-    check_new_files([args.output], overwrite=args.overwrite)
+    check_new_files([args.output], overwrite=args.overwrite, inputs=[args.input, args.motion, args.markers, args.marker_set])
     if suffix in (".c3d", ".trc"):
         from .mocap.convert import convert_trial
 
@@ -594,8 +595,8 @@ def _cmd_scale(args) -> int:
     from .model.write import write_model
     from .output_folder import check_new_files
     from .scaling import run_scale_setup, uniform_scale
-    from .scaling.tool import output_files
     from .scaling.rules import check_mass
+    from .scaling.tool import output_files
     from .scaling.uniform import check_height, measure_height
 
     if args.setup:
@@ -603,13 +604,13 @@ def _cmd_scale(args) -> int:
             raise OsimcalError("scale --setup scales by the setup's measurements and manual scales: drop --height / "
                                "--model-height / --geometry (they are for uniform scaling)")
         setup = _scale_setup(args)
-        check_new_files(output_files(setup, args.output), overwrite=args.overwrite)
+        check_new_files(output_files(setup, args.output), overwrite=args.overwrite, inputs=setup.input_files)
         run = run_scale_setup(setup, output_dir=args.output, set_defaults=args.set_defaults)
         print(run.summary())
         return 0
     if not args.model or args.height is None or not args.output:
         raise OsimcalError("scale needs MODEL --height H -o SCALED.osim, or --setup Setup_Scale.xml")
-    check_new_files([args.output], overwrite=args.overwrite)
+    check_new_files([args.output], overwrite=args.overwrite, inputs=[args.model, args.markers])
     check_height(args.height)
     check_mass(args.mass)
     model = load_model(args.model, markers=args.markers)

@@ -16,6 +16,7 @@ import shutil
 from pathlib import Path
 
 from . import janitor
+from .atomic import refuse_overwrite_input
 from .errors import ConfigError
 
 __all__ = ["claim_output_folder", "check_new_files", "RUN_MARKERS"]
@@ -57,11 +58,17 @@ def check_output_folder(folder, *, overwrite: bool = False, inputs=()) -> None:
                           "move them out first or choose another folder with -o")
 
 
-def check_new_files(paths, *, overwrite: bool = False) -> None:
+def check_new_files(paths, *, overwrite: bool = False, inputs=()) -> None:
     """The same policy for a command that writes files (ik, fk, scale, convert): ConfigError
     naming the output files of `paths` (None entries ignored) that exist already, unless
-    `overwrite`. Call it before any work, so that a refusal touches nothing."""
-    existing = [str(p) for p in paths if p is not None and Path(p).exists()]
+    `overwrite`; an output that is one of `inputs` or a folder is refused even then. Call it
+    before any work, so that a refusal touches nothing."""
+    paths = [Path(p) for p in paths if p is not None]
+    for path in paths:
+        refuse_overwrite_input(path, inputs)
+        if path.is_dir():
+            raise ConfigError(f"output {path} is a folder: name a file")
+    existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         more = f" (and {', '.join(existing[1:])})" if existing[1:] else ""
         raise ConfigError(f"output {existing[0]}{more} exists already: choose another name, or pass --overwrite to replace it")

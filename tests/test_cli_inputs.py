@@ -96,7 +96,7 @@ def _ik_gait2392(tmp_path, *extra) -> int:
     folder = shared_path("gait2392")
     return main(["ik", str(folder / "gait2392_simbody.osim"), *extra, "--markers", str(folder / "gait2392_Scale_MarkerSet.xml"),
                  "--start", "0.5", "--end", "0.6", "-o", str(tmp_path / "m.mot"), "--errors", str(tmp_path / "e.sto"),
-                 "-q", "--accept-poor"])
+                 "-q", "--accept-poor", "--overwrite"])
 
 
 def _error_markers(sto: Path) -> list[str]:

@@ -105,7 +105,7 @@ def _walk_rms_by_opensim(osim, calibrated_path, case, tmp_path):
     from tests.ik.oracle import weighted_rms_by_opensim
 
     mot = tmp_path / "walk_eval.mot"
-    assert main(["-q", "ik", str(calibrated_path), "--setup", str(case["setup"].path), "-o", str(mot)]) == 0
+    assert main(["-q", "ik", str(calibrated_path), "--setup", str(case["setup"].path), "-o", str(mot), "--overwrite"]) == 0
     unit = {n: 1.0 for n in case["setup"].tasks.marker_weights}
     _, rms = weighted_rms_by_opensim(osim, calibrated_path, mot, case["walk"], unit)
     return float(rms.mean())

@@ -36,7 +36,7 @@ def test_cli_converts_the_real_c3d(tmp_path, shared, capsys):
     np.testing.assert_allclose(back.times, expected.times, atol=1e-8, rtol=0)
     assert _only(tmp_path) == ["trial.trc"]
     # --keep-unlabelled keeps every point
-    assert cli.main(["convert", str(c3d), "-o", str(out), "--rotate", "zup", "--keep-unlabelled"]) == 0
+    assert cli.main(["convert", str(c3d), "-o", str(out), "--rotate", "zup", "--keep-unlabelled", "--overwrite"]) == 0
     assert read_trc(out).names == everything.names and "unlabelled" not in capsys.readouterr().out
 
 

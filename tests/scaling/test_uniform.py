@@ -100,11 +100,11 @@ def test_a_height_from_body_origins_alone_is_refused(shared, tmp_path, capsys):
     assert main(["scale", str(path), "--height", "1.80", "--geometry", str(shared("Geometry")), "-o", str(out)]) == 0
     assert "factor 1.0726" in capsys.readouterr().out
     markers = shared("gait2392", "gait2392_Scale_MarkerSet.xml")
-    assert main(["scale", str(path), "--height", "1.80", "--markers", str(markers), "-o", str(out)]) == 0
+    assert main(["scale", str(path), "--height", "1.80", "--markers", str(markers), "-o", str(out), "--overwrite"]) == 0
     printed = capsys.readouterr()
     assert "factor 1.0750" in printed.out
     assert re.search(r"19 mesh\(es\) not found.*--model-height H.*--geometry DIR", printed.err)
-    assert main(["scale", str(path), "--height", "1.80", "--model-height", "1.6845", "-o", str(out)]) == 0
+    assert main(["scale", str(path), "--height", "1.80", "--model-height", "1.6845", "-o", str(out), "--overwrite"]) == 0
 
 
 REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
