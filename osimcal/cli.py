@@ -10,6 +10,7 @@ progress bar for long steps on a terminal (-q: neither); results go to stdout.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 
@@ -772,8 +773,17 @@ def _run(args) -> int:
         return EXIT_BAD_INPUT
 
 
+def _joined_rotation(argv) -> list:
+    """`--rotate -1,0,...` as `--rotate=-1,0,...`: argparse takes a value that starts with '-' for an option."""
+    argv = list(argv)
+    for i in range(len(argv) - 1, 0, -1):
+        if argv[i - 1] == "--rotate" and re.match(r"-[\d.]", argv[i]):
+            argv[i - 1:i + 1] = [f"--rotate={argv[i]}"]
+    return argv
+
+
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    argv = _joined_rotation(sys.argv[1:] if argv is None else argv)
     args = build_parser(argv).parse_args(argv)
     warnings.showwarning = _show_warning
     from .janitor import cleanup_on_death

@@ -138,7 +138,7 @@ def _upright_check(body: str | None, tilt_deg, what: str) -> dict | None:
     return _check(tilt_deg <= UPRIGHT_TILT_LIMIT_DEG,
                   f"{what}: the model lies down: its root body '{body}' is tilted {tilt_deg:.0f} deg from its "
                   f"upright default pose in the median frame (above {UPRIGHT_TILT_LIMIT_DEG:.0f} deg): the trial's "
-                  "vertical axis is probably not the model's Y (a Z-up lab needs --rotate zup)",
+                  "vertical axis is probably not the model's Y (check --rotate: the warning on the trial's axes names the vertical)",
                   body=body, tilt_deg=float(tilt_deg), limit_deg=UPRIGHT_TILT_LIMIT_DEG)
 
 

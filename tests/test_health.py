@@ -224,7 +224,7 @@ def test_a_z_up_trial_read_as_y_up_lays_the_model_down(shared):
         lying = inverse_kinematics(model, in_zup_lab).health
     assert not lying["trustworthy"] and not lying["checks"]["upright"]["ok"]
     assert 80 < lying["checks"]["upright"]["tilt_deg"] < 100
-    assert "--rotate zup" in lying["problems"][0]
+    assert "check --rotate" in lying["problems"][0]
     with pytest.warns(OsimcalWarning, match="Z looks vertical"):
         result = calibrate(model, {"walk": in_zup_lab}, height=1.80, options=CalibrationOptions(frames=5, polish_frames=0))
     health = calibration_health(result_summary(result))

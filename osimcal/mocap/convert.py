@@ -105,7 +105,7 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
         if filter_hz:
             xyz = lowpass(xyz, rate, filter_hz)
         positions[:, m, :] = xyz
-    view = MarkerTrajectories(times, names, positions, rate, str(input), meta)
+    view = MarkerTrajectories(times, names, positions, rate, str(input), dict(meta, lab_rotation=R.tolist()))
     check_vertical(view, NOMINAL_HEIGHT_M)
     with atomic_write(output, inputs=[input]) as handle:
         writer = TrcWriter(handle, names, rate, len(times), first_frame=meta.get("first_frame", 1),

@@ -202,10 +202,70 @@ def lab_rotation(spec) -> np.ndarray:
         R = np.asarray(spec, dtype=np.float64)
         if R.shape != (3, 3):
             raise ConfigError(f"rotation must be 3x3, got shape {R.shape}")
+    if not np.isfinite(R).all():
+        raise ConfigError(f"--rotate {spec!r}: the matrix has numbers that are not finite")
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or not np.isclose(np.linalg.det(R), 1.0, atol=1e-6):
         raise ConfigError(f"--rotate {spec!r} is not a proper rotation (R R^T = I and det R = +1 required; "
                           f"det = {np.linalg.det(R):.6g})")
     return R
+
+
+FLOOR_BAND_M = (-0.1, 0.3)
+"""Where the lowest markers (1st percentile) of a trial lie along a vertical axis whose origin is
+on the floor: feet markers are 2-10 cm above it."""
+
+
+def _floor_axes(pos, model_height_m: float) -> list[tuple[int, float]]:
+    """(axis, sign) pairs along which the trial looks floor-up: the 1st percentile of the marker
+    samples within FLOOR_BAND_M, under 2 % of them more than 5 cm below 0, and both the 99th
+    percentile and each frame's range (lowest to highest marker, median over frames) above
+    0.4 x the height (feet to head; across a body, or along a walkway, the range is smaller)."""
+    samples = pos.reshape(-1, 3)
+    samples = samples[~np.isnan(samples).any(axis=1)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        tall = np.nanmedian(np.nanmax(pos, axis=1) - np.nanmin(pos, axis=1), axis=0) > 0.4 * model_height_m
+    out = []
+    for sign in (1.0, -1.0):
+        low, high = np.percentile(sign * samples, [1, 99], axis=0)
+        below = (sign * samples < -0.05).mean(axis=0)
+        out += [(a, sign) for a in range(3) if FLOOR_BAND_M[0] <= low[a] <= FLOOR_BAND_M[1] and below[a] < 0.02
+                and high[a] > 0.4 * model_height_m and tall[a]]
+    return out
+
+
+def _rotation_spec(R) -> str:
+    """The --rotate value of a rotation: 'zup', or its nine numbers."""
+    if np.allclose(R, R_ZUP):
+        return "zup"
+    return ",".join(f"{v:g}" for v in np.round(R, 6).ravel() + 0.0)
+
+
+def _up_rotation(axis: int, sign: float, up_axis: int) -> np.ndarray:
+    """A rotation taking `sign` x the lab `axis` onto the model's `up_axis` (a right-handed frame)."""
+    R = np.zeros((3, 3))
+    R[up_axis, axis] = sign
+    rest_model, rest_lab = [i for i in range(3) if i != up_axis], [i for i in range(3) if i != axis]
+    R[rest_model[0], rest_lab[0]] = 1.0
+    R[rest_model[1]] = np.cross(R[(rest_model[1] + 1) % 3], R[(rest_model[1] + 2) % 3])
+    return R
+
+
+def _vertical_advice(traj, axis: int, sign: float | None, up_axis: int) -> str:
+    """What to pass to make `axis` (direction `sign`; None: not known) of the trial as given the
+    model's up axis, saying so when a rotation was already given (and preferring, when the
+    direction is not known, the one that was up before it)."""
+    given = np.asarray(traj.metadata.get("lab_rotation", np.eye(3)), dtype=np.float64)
+    if sign is None:
+        sign = next((s for s in (1.0, -1.0) if np.allclose(_up_rotation(axis, s, up_axis) @ given, np.eye(3))), 1.0)
+    total = _up_rotation(axis, sign, up_axis) @ given
+    if np.allclose(given, np.eye(3)):
+        return f"use --rotate {_rotation_spec(total)}"
+    if np.allclose(total, np.eye(3)):
+        return f"the data were already {_AXES[up_axis]} up before --rotate {_rotation_spec(given)}: drop it"
+    lab = given.T[:, axis] * sign
+    before = f"{'-' if lab[np.argmax(abs(lab))] < 0 else '+'}{_AXES[int(np.argmax(abs(lab)))]}"
+    return f"before --rotate {_rotation_spec(given)} the data were {before} up: use --rotate {_rotation_spec(total)}"
 
 
 def check_vertical(traj: MarkerTrajectories, model_height_m: float, up_axis: int = 1) -> list[str]:
@@ -214,10 +274,15 @@ def check_vertical(traj: MarkerTrajectories, model_height_m: float, up_axis: int
     Rule (needs at least 4 markers; judged on up to 200 evenly spaced frames). The *spread* of an
     axis is, per frame, the range between the 10th and 90th percentile of the markers' coordinates
     (robust to a few stray or unlabelled points), median over frames. A standing or walking body
-    spreads about 0.8 x its height along the vertical and less than 0.4 x across:
+    spreads about 0.8 x its height along the vertical and less than 0.4 x across. An axis is
+    *floor-up* (`_floor_axes`) when the lowest markers lie near 0 along it, nearly none below, and
+    the highest reach 0.4 x the height: a lab's floor is at 0 of its vertical.
 
-    - another axis spreads more than 1.5 x the up axis and more than 0.4 x the model height:
-      "that axis looks vertical" (typically a Z-up lab trial that was not rotated);
+    - another axis spreads more than 1.5 x the up axis and more than 0.4 x the model height, and
+      the up axis is not floor-up: "axis A looks vertical" (typically a Z-up lab trial that was not
+      rotated), A being the floor-up axis when there is one (a person and a box walking along X
+      spread along X more than along the vertical), else the widest; the advice is the rotation
+      that makes A the up axis, from the data as read (a rotation already given is said);
     - the up axis spreads more than 2 x the model height: implausible (wrong units?);
     - 90 % of the marker samples lie below 0 along the up axis: the data look upside down (a sign
       flip in the rotation; a lab origin at mid-height, as in some trials, does not trigger this).
@@ -239,10 +304,14 @@ def check_vertical(traj: MarkerTrajectories, model_height_m: float, up_axis: int
     up, other = _AXES[up_axis], int(np.argmax(spread))
     messages = []
     if other != up_axis and spread[other] > 1.5 * spread[up_axis] and spread[other] > 0.4 * model_height_m:
-        messages.append(
-            f"{where}: the markers spread {spread[other]:.2f} m along {_AXES[other]} but only "
-            f"{spread[up_axis]:.2f} m along {up}: {_AXES[other]} looks vertical, the model expects {up} up "
-            "(for a Z-up lab use rotate='zup' / --rotate zup)")
+        floor = _floor_axes(pos, model_height_m)
+        if (up_axis, 1.0) not in floor:
+            other, sign = max(floor, key=lambda f: spread[f[0]]) if floor else (other, None)
+            messages.append(
+                f"{where}: {_AXES[other]} looks vertical, not {up} as the model expects (the markers spread "
+                f"{spread[other]:.2f} m along {_AXES[other]}, {spread[up_axis]:.2f} m along {up}"
+                f"{'; the floor is at ' + _AXES[other] + ' = 0' if floor else ''}): "
+                f"{_vertical_advice(traj, other, sign, up_axis)}")
     elif spread[up_axis] > 2.0 * model_height_m:
         messages.append(f"{where}: the markers spread {spread[up_axis]:.2f} m along the vertical {up}, "
                         f"implausible for a {model_height_m:.2f} m model (wrong units?)")

@@ -174,3 +174,11 @@ def test_markers_of_several_subjects_are_noted(tmp_path):
     with pytest.warns(OsimcalWarning, match=r"two\.c3d: the markers of 2 subjects or objects \(Daphnee, boite\) "
                                             "are read as one trial"):
         assert read_c3d(path).names == ("A", "B")
+
+
+def test_a_rotation_that_starts_with_a_minus_sign(tmp_path):
+    """`--rotate -1,0,0,...` (a lab whose forward axis is -X) is a value, not an option (qa21 16)."""
+    src, out = tmp_path / "in.trc", tmp_path / "out.trc"
+    src.write_text(trc_text(["A", "B", "C", "D"], trc_rows(np.tile([[100.0, 1000, 50, 0, 900, 0, 50, 100, 0, 0, 1500, 20]], (5, 1)))))
+    assert cli.main(["convert", str(src), "-o", str(out), "--rotate", "-1,0,0,0,1,0,0,0,-1"]) == 0
+    np.testing.assert_allclose(read_trc(out).positions[0, 0], [-0.1, 1.0, -0.05])

@@ -118,3 +118,43 @@ def test_rotation_matrix_numbers_separated_by_commas_or_spaces():
         lab_rotation("1 0 0 x 0 1 0 -1 0")
     with pytest.raises(ConfigError, match="9 numbers, got 8"):
         lab_rotation("1 0 0 0 0 1 0 -1")
+
+
+def test_a_person_and_a_box_walking_along_x_in_a_z_up_lab(shared):
+    """Vicon.c3d (Daphnee: and boite:, Z up) spreads more along X, the walking direction, than
+    along the vertical: the floor at Z = 0 names Z; with --rotate zup nothing is said (qa21 1)."""
+    path = shared("corpus", "c3d-vendors", "Vicon.c3d")
+    with pytest.warns(OsimcalWarning):
+        raw = read_markers(path)
+    [message] = check_vertical(raw, 1.75)
+    assert "Z looks vertical" in message and message.endswith("use --rotate zup")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rotated = read_markers(path, rotate="zup")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_vertical(rotated, 1.75) == []
+
+
+def test_a_rotation_given_is_not_advised_again(shared):
+    """A Y-up trial given --rotate zup: the advice is to drop it (qa21 8); an X-up lab's advice is
+    its matrix, which then passes."""
+    walk = read_markers(shared("gait2392", "subject01_walk1.trc"), rotate="zup")
+    with pytest.warns(OsimcalWarning, match=r"the data were already Y up before --rotate zup: drop it$"):
+        check_vertical(walk, 1.80)
+    walk = read_markers(shared("gait2392", "subject01_walk1.trc"))
+    recorded = walk.positions @ np.array([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]]).T  # lab X = model Y
+    x_up = MarkerTrajectories(walk.times, walk.names, recorded, walk.rate)
+    with pytest.warns(OsimcalWarning, match=r"X looks vertical.*: use --rotate (\S+)$") as info:
+        check_vertical(x_up, 1.80)
+    spec = str(info[0].message).rsplit(" ", 1)[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_vertical(x_up.rotated(lab_rotation(spec)), 1.80) == []
+
+
+def test_a_matrix_with_a_nan_is_refused_before_numpy_sees_it():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "invalid value encountered in det" leaked first (qa21 16)
+        with pytest.raises(ConfigError, match="not finite"):
+            lab_rotation("nan,0,0,0,1,0,0,0,1")
