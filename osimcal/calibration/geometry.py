@@ -7,11 +7,14 @@ This is OpenSim's scaling rule with equal factors on the three axes, so the cali
 written through `osimcal.scaling` has the same kinematics as the one used here.
 
 A marker's displacement d_m (metres, in its body's frame, before the scaling) moves its location
-to k_b (l_m + d_m).
+to k_b (l_m + d_m) (a marker on a rotated offset frame is scaled in that frame's axes, as OpenSim
+does: `marker_map`).
 
 Factors may also differ per body axis (k_b = (kx, ky, kz) in the body's frame, OpenSim's
 non-uniform scaling: offsets and marker locations scaled componentwise, translation functions
-by axis . k_parent). Factors are given as (B,) (isotropic) or (B, 3).
+by axis . k_parent; an offset frame on a rotated offset frame has its own translation scaled in
+its parent frame's axes, as OpenSim does, through `Frame.scaling`). Factors are given as (B,)
+(isotropic) or (B, 3).
 
 For fixed coordinates, marker positions are linear in the factors:
 
@@ -97,6 +100,28 @@ def _scaled_shape(joint, s_parent, s_child) -> dict:
     return out
 
 
+def translation_map(model, path: str, X_B_F) -> np.ndarray:
+    """(3, 3) T: the translation of the frame at `path` (pose X_B_F in its body) once its body is
+    scaled by s is T @ s (`Frame.scaling`: each offset frame of a chain scaled in its parent's
+    axes, as OpenSim does); diag(translation) for a frame the model does not describe so."""
+    frame = model.frames.get(path)
+    t = np.asarray(X_B_F)[:3, 3]
+    if frame is None or frame.scaling is None or not np.allclose(frame.scaling.sum(axis=1), t, rtol=0, atol=1e-12):
+        return np.diag(t)
+    return frame.scaling
+
+
+def marker_map(model, marker) -> np.ndarray:
+    """(3, 3) M: the marker's location in its body once the body is scaled by s is M @ s, as
+    OpenSim scales it: its location componentwise in its frame, the frame by `translation_map`
+    (diag(location) for a marker on its body)."""
+    frame = model.frames.get(marker.frame)
+    if frame is None:
+        return np.diag(marker.location_in_body)
+    M = translation_map(model, marker.frame, frame.X_B_F) + frame.X_B_F[:3, :3] * marker.location
+    return M if np.allclose(M.sum(axis=1), marker.location_in_body, rtol=0, atol=1e-12) else np.diag(marker.location_in_body)
+
+
 def location_in_frame(X_B_F, in_body) -> np.ndarray:
     """(3,) a point given in a body's frame (m), in its offset frame F (pose X_B_F in the body)."""
     return X_B_F[:3, :3].T @ (np.asarray(in_body) - X_B_F[:3, 3])
@@ -113,20 +138,20 @@ def scaled_model(model, k, d=None):
     joints = []
     for joint in model.joints:
         X_P_F = np.array(joint.X_P_F)
-        X_P_F[:3, 3] *= factor(joint.parent)
+        X_P_F[:3, 3] = translation_map(model, joint.parent_frame, X_P_F) @ factor(joint.parent)
         X_B_M = np.array(joint.X_B_M)
-        X_B_M[:3, 3] *= factor(joint.child)
+        X_B_M[:3, 3] = translation_map(model, joint.child_frame, X_B_M) @ factor(joint.child)
         joints.append(dataclasses.replace(joint, X_P_F=readonly(X_P_F), X_B_M=readonly(X_B_M),
                                           axes=_scaled_translation_axes(joint, factor(joint.parent)),
                                           **_scaled_shape(joint, factor(joint.parent), factor(joint.child))))
     frames = {}
     for path, f in model.frames.items():
-        X = np.array(f.X_B_F)
-        X[:3, 3] *= factor(f.body)
-        frames[path] = Frame(f.path, f.body, readonly(X))
+        X, T = np.array(f.X_B_F), translation_map(model, path, f.X_B_F)
+        X[:3, 3] = T @ factor(f.body)
+        frames[path] = Frame(f.path, f.body, readonly(X), readonly(T * factor(f.body)))
     markers = []
     for i, m in enumerate(model.markers):
-        in_body = factor(m.body) * (m.location_in_body + (0.0 if d is None else d[i]))
+        in_body = marker_map(model, m) @ factor(m.body) + factor(m.body) * (0.0 if d is None else d[i])
         location = location_in_frame(frames[m.frame].X_B_F, in_body)
         markers.append(Marker(m.name, m.frame, m.body, readonly(location), readonly(in_body), m.fixed, m.line))
     bodies = tuple(dataclasses.replace(b, mass_center=readonly(factor(i) * b.mass_center)) for i, b in enumerate(model.bodies))
@@ -168,7 +193,7 @@ def linear_geometry(model, q) -> LinearGeometry:
     for b, joint in enumerate(model.joints):
         P = joint.parent
         R_G_F = R[:, P] @ joint.X_P_F[:3, :3]
-        scaled = R[:, P] * joint.X_P_F[:3, 3]  # (F, 3, 3): column a is the piece axis a scales
+        scaled = R[:, P] @ translation_map(model, joint.parent_frame, joint.X_P_F)  # (F, 3, 3): column a is the piece axis a scales
         unscaled = np.zeros((F, 3))
         for ax in joint.axes:
             if ax.kind != "translation":
@@ -182,7 +207,7 @@ def linear_geometry(model, q) -> LinearGeometry:
                 scaled = scaled + piece[:, :, None] * np.eye(3)[0]  # a coupled translation: by k_parent,x
             else:
                 scaled = scaled + piece[:, :, None] * ax.axis  # scaled by axis . k_parent
-        child_piece = -(R[:, b] * joint.X_B_M[:3, 3])  # (F, 3, 3)
+        child_piece = -(R[:, b] @ translation_map(model, joint.child_frame, joint.X_B_M))  # (F, 3, 3)
         if joint.ellipsoid_radii is not None:
             ellipsoid, winging = _shape_pieces(model, b, joint, q, R_G_F, R[:, b])
             scaled = scaled + ellipsoid
@@ -198,9 +223,10 @@ def linear_geometry(model, q) -> LinearGeometry:
         origin_A[:, b, :, b, :] += child_piece
     bodies = np.array([m.body for m in model.markers], dtype=int)
     local = np.array([m.location_in_body for m in model.markers]).reshape(M, 3)
+    maps = np.array([marker_map(model, m) for m in model.markers]).reshape(M, 3, 3)
     A = origin_A[:, bodies].copy()
     A0 = origin_0[:, bodies].copy()
-    own = R[:, bodies] * local[None, :, None, :]  # (F, M, 3, 3)
+    own = np.einsum("fmij,mja->fmia", R[:, bodies], maps)  # (F, M, 3, 3): column a is the piece axis a scales
     for m in range(M):
         if bodies[m] != GROUND:
             A[:, m, :, bodies[m], :] += own[:, m]
@@ -237,8 +263,9 @@ def _arc(joint, R_G_F, R_G_B) -> np.ndarray:
 
 
 def _length_vectors(model):
-    """[(name 'parent->child', parent index, the unscaled vector (3,) in the parent's frame from
-    its proximal joint centre to the child's joint centre)], in the default pose."""
+    """[(name 'parent->child', parent index, V (3, 3))], in the default pose: the vector in the
+    parent's frame from its proximal joint centre to the child's joint centre, once the parent is
+    scaled by s (3,), is V @ s (the joint frames by `translation_map`, the rest componentwise)."""
     out = []
     q0 = model.default_q
     coupled = coupled_translations(model)
@@ -257,19 +284,22 @@ def _length_vectors(model):
         if joint.curve_length is not None:  # the end of its bent segment, in the parent's frame
             R_G_P = state.R[:, P]
             distal = distal + R_G_P[0].T @ _arc(joint, R_G_P @ joint.X_P_F[:3, :3], state.R[:, b])[0]
-        out.append((f"{model.bodies[P].name}->{model.bodies[joint.child].name}", P, distal - parent_joint.X_B_M[:3, 3]))
+        frames = translation_map(model, joint.parent_frame, joint.X_P_F) - \
+            translation_map(model, parent_joint.child_frame, parent_joint.X_B_M)
+        V = frames + np.diag(distal - joint.X_P_F[:3, 3])
+        out.append((f"{model.bodies[P].name}->{model.bodies[joint.child].name}", P, V))
     return out
 
 
 def segment_lengths(model, k=None) -> dict:
     """Distances (m) between each body's proximal joint centre and its child joints' centres
     in the default pose of the translation functions, scaled by the body's factors
-    (componentwise in the body's frame for per-axis factors).
+    (per-axis factors: componentwise in the body's frame, and each offset frame in its parent's).
 
     Keys are 'parent->child' body names.
     """
     k = np.ones((len(model.bodies), 3)) if k is None else per_axis(k, len(model.bodies))
-    return {name: float(np.linalg.norm(k[P] * v)) for name, P, v in _length_vectors(model)}
+    return {name: float(np.linalg.norm(V @ k[P])) for name, P, V in _length_vectors(model)}
 
 
 def segment_length_jacobian(model, k) -> tuple[list, np.ndarray]:
@@ -278,10 +308,11 @@ def segment_length_jacobian(model, k) -> tuple[list, np.ndarray]:
     k = per_axis(k, len(model.bodies))
     vectors = _length_vectors(model)
     J = np.zeros((len(vectors), len(model.bodies), 3))
-    for i, (_, P, v) in enumerate(vectors):
-        length = np.linalg.norm(k[P] * v)
+    for i, (_, P, V) in enumerate(vectors):
+        v = V @ k[P]
+        length = np.linalg.norm(v)
         if length > 0:
-            J[i, P] = k[P] * v**2 / length
+            J[i, P] = V.T @ v / length
     return [name for name, _, _ in vectors], J
 
 

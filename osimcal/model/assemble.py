@@ -145,14 +145,15 @@ def _resolve_frames(raw: RawModel, body_index: dict) -> dict:
             return resolved[path]
         frame = raw.frames[path]
         if frame.parent is None:
-            result = Frame(path, body_index[path], readonly(np.eye(4)))
+            result = Frame(path, body_index[path], readonly(np.eye(4)), readonly(np.zeros((3, 3))))
         else:
             if frame.parent in chain:
                 raise OsimParseError(raw.path, f"offset frames form a cycle: {' -> '.join(chain + (frame.parent,))}", frame.line)
             if frame.parent not in raw.frames:
                 raise OsimParseError(raw.path, f"frame '{path}' has an unknown parent frame '{frame.parent}'", frame.line)
             base = resolve(frame.parent, chain + (path,))
-            result = Frame(path, base.body, readonly(base.X_B_F @ frame.X_parent_F))
+            scaling = base.scaling + base.X_B_F[:3, :3] * frame.X_parent_F[:3, 3]  # R diag(t): see Frame.scaling
+            result = Frame(path, base.body, readonly(base.X_B_F @ frame.X_parent_F), readonly(scaling))
         resolved[path] = result
         return result
 

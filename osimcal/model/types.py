@@ -141,6 +141,11 @@ class Frame:
     path: str
     body: int  # GROUND or body index
     X_B_F: np.ndarray  # (4, 4) pose of the frame in its base body
+    scaling: np.ndarray | None = None
+    """(3, 3) T: the frame's translation in its base body once the body is scaled by factors s
+    (3,) is T @ s, as OpenSim scales each offset frame's own translation, in its parent frame's
+    axes (for a chain of offset frames, T = sum over the chain of R_B_parent diag(translation)).
+    None: diag of the translation (a frame directly on its body)."""
 
 
 @dataclass(frozen=True, eq=False)

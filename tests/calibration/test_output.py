@@ -6,12 +6,13 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from osimcal.calibration.geometry import scaled_model
 from osimcal.calibration.output import calibrated_document_model
 from osimcal.model import load_model
 from osimcal.model.write import write_model
-from tests.builders import random_poses, two_body_model
+from tests.builders import constant, linear, random_poses, two_body_model
 from tests.scaling.helpers import opensim_fk_error
 
 
@@ -32,3 +33,60 @@ def test_a_marker_on_an_offset_frame_of_a_rotated_offset_frame_is_written_where_
     np.testing.assert_allclose(written.marker_positions(q), calibrated.marker_positions(q), rtol=0, atol=1e-12)
     write_model(written, tmp_path / "written.osim")
     assert opensim_fk_error(osim, tmp_path / "written.osim", written) < 1e-9
+
+
+def _joint_on_nested_rotated_frames() -> str:
+    """`two_body_model` whose joint j2 has its parent frame on b1/extra/extra2 (both rotated) and
+    its child frame on b2/turned/inner (both rotated); its translation axes are the frame's (an
+    oblique translation axis is scaled by axis . s, which is not 1 for s = 1, in OpenSim too), at 0
+    in the default pose."""
+    axes = [("k", (0.2, 0.1, 1.0), linear()), ("", (1.0, 0.0, 0.0), constant(0.1)), ("", (0.0, 1.0, 0.0), constant(0.2)),
+            ("k", (1.0, 0.0, 0.0), linear(0.05, 0.0)), ("", (0.0, 1.0, 0.0), constant(0.0)), ("", (0.0, 0.0, 1.0), constant(0.0))]
+    text = two_body_model("PinJoint", b2_axes=axes).replace("<socket_parent_frame>b1_distal</socket_parent_frame>",
+                                              "<socket_parent_frame>/bodyset/b1/extra/extra2</socket_parent_frame>")
+    text = text.replace("<socket_child_frame>b2_proximal</socket_child_frame>",
+                        "<socket_child_frame>/bodyset/b2/turned/inner</socket_child_frame>")
+    nested = ('<components><PhysicalOffsetFrame name="turned"><socket_parent>..</socket_parent><translation>0.02 0.15 -0.03'
+              '</translation><orientation>0.5 -0.2 0.3</orientation><components><PhysicalOffsetFrame name="inner">'
+              '<socket_parent>..</socket_parent><translation>0.04 0.05 0.06</translation><orientation>-0.4 0.6 0.1'
+              '</orientation></PhysicalOffsetFrame></components></PhysicalOffsetFrame></components>')
+    return text.replace('<inertia>0.05 0.01 0.05 0 0 0</inertia></Body>', f"<inertia>0.05 0.01 0.05 0 0 0</inertia>{nested}</Body>")
+
+
+def test_a_joint_on_offset_frames_of_rotated_offset_frames_scales_as_in_opensim(tmp_path, osim):
+    """Per-axis factors on a joint whose parent and child frames are offset frames of rotated
+    offset frames: OpenSim 4.6's Model.scale scales each frame's translation in its parent frame's
+    axes. The calibration's kinematics (scaled_model, linear_geometry, segment_lengths) match the
+    model OpenSim scales (1e-9 m; body origins 13 mm off before), and the calibrated model is written (the
+    write's own check refused it) with OpenSim's FK of the file equal to the calibration's."""
+    from osimcal.calibration.geometry import linear_geometry, segment_length_jacobian, segment_lengths
+    from osimcal.scaling.rules import scale_model
+    from tests.scaling.helpers import opensim_scale
+
+    path = tmp_path / "nested.osim"
+    path.write_text(_joint_on_nested_rotated_frames())
+    generic = load_model(path)
+    k = np.array([[1.1, 0.9, 1.2], [0.95, 1.05, 1.15]])
+    theirs = load_model(opensim_scale(osim, path, None, {"b1": k[0], "b2": k[1]}, tmp_path / "by_opensim.osim"))
+    q = random_poses(generic, 6, seed=3)
+    ours = scale_model(generic, {"b1": k[0], "b2": k[1]})
+    calibrated = scaled_model(generic, k)
+    for model in (ours, calibrated):
+        np.testing.assert_allclose(model.body_transforms(q), theirs.body_transforms(q), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(model.marker_positions(q), theirs.marker_positions(q), rtol=0, atol=1e-9)
+    d = np.random.default_rng(4).normal(0.0, 0.01, (len(generic.markers), 3))
+    moved = scaled_model(generic, k, d)
+    np.testing.assert_allclose(linear_geometry(generic, q).positions(k, d), moved.marker_positions(q), rtol=0, atol=1e-12)
+    X = theirs.body_transforms(theirs.default_q[None])[0]  # b1 -> b2: proximal joint centre to distal, in b1
+    distal = X[0, :3, :3].T @ (X[1, :3, :3] @ theirs.joints[1].X_B_M[:3, 3] + X[1, :3, 3] - X[0, :3, 3])
+    true = np.linalg.norm(distal - theirs.joints[0].X_B_M[:3, 3])
+    assert segment_lengths(generic, k)["b1->b2"] == pytest.approx(true, abs=1e-12)
+    names, J = segment_length_jacobian(generic, k)
+    step = np.zeros_like(k)
+    step[0, 1] = 1e-6
+    numeric = (segment_lengths(generic, k + step)["b1->b2"] - segment_lengths(generic, k - step)["b1->b2"]) / 2e-6
+    assert J[names.index("b1->b2"), 0, 1] == pytest.approx(numeric, abs=1e-8)
+    written = calibrated_document_model(SimpleNamespace(generic=generic, factors=k, model=moved))
+    np.testing.assert_allclose(written.marker_positions(q), moved.marker_positions(q), rtol=0, atol=1e-12)
+    write_model(written, tmp_path / "written.osim")
+    assert opensim_fk_error(osim, tmp_path / "written.osim", moved) < 1e-9
