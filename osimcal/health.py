@@ -27,6 +27,8 @@ __all__ = [
     "FAILED_FRAMES_LIMIT",
     "UNTRUSTWORTHY_EXIT",
     "calibration_health",
+    "final_errors",
+    "worse_than_start",
     "ik_health",
     "undetermined_counts",
     "verdict",
@@ -45,6 +47,16 @@ FAILED_FRAMES_LIMIT = 0.05
 WORSE_THAN_START = (1.05, 0.001)
 """A calibration whose mean error ends above its start by more than this fraction and this many
 metres has made the fit worse."""
+
+
+def worse_than_start(start_m: float, final_m: float) -> bool:
+    """Whether a calibration's final mean error (m) on its loop's frames is worse than its uniformly
+    scaled start's (m) by `WORSE_THAN_START`: above both start x 1.05 and start + 1 mm (the rule of the
+    verdict and of the calibration's warning)."""
+    ratio, margin = WORSE_THAN_START
+    return bool(final_m > max(ratio * start_m, start_m + margin))
+
+
 BOUND_GROUPS_LIMIT = 2
 """This many independent segment factors at their bounds fail the verdict (one is a caution: a
 segment the markers barely see, such as a hand, may rest on its bound)."""
@@ -86,10 +98,17 @@ def _mean_error_check(mean_m, what: str, trials: dict | None = None) -> dict:
     per_trial = ""
     if trials and len(trials) > 1:
         per_trial = " (" + ", ".join(f"{n} {1000 * m:.1f} mm" if m is not None else f"{n} failed" for n, m in trials.items()) + ")"
-    return _check(mean_m <= REJECT_MEAN_ERROR_M,
-                  f"{what}: mean marker distance {1000 * mean_m:.1f} mm{per_trial} is above {1000 * REJECT_MEAN_ERROR_M:.0f} mm, "
-                  "an error a lab would reject (wrong model, marker set, units or subject height?)",
-                  value_m=float(mean_m), limit_m=REJECT_MEAN_ERROR_M)
+    bad = {n: m for n, m in (trials or {}).items() if m is not None and m > REJECT_MEAN_ERROR_M}
+    if mean_m > REJECT_MEAN_ERROR_M or not bad:
+        return _check(mean_m <= REJECT_MEAN_ERROR_M,
+                      f"{what}: mean marker distance {1000 * mean_m:.1f} mm{per_trial} is above {1000 * REJECT_MEAN_ERROR_M:.0f} mm, "
+                      "an error a lab would reject (wrong model, marker set, units or subject height?)",
+                      value_m=float(mean_m), limit_m=REJECT_MEAN_ERROR_M)
+    return _check(False, f"{what}: mean marker distance {1000 * mean_m:.1f} mm, but trial "
+                         + ", ".join(f"{n} {1000 * m:.1f} mm" for n, m in bad.items())
+                         + f" is above {1000 * REJECT_MEAN_ERROR_M:.0f} mm, an error a lab would reject (another subject, "
+                         "markers moved or renamed between trials, wrong units?)", value_m=float(mean_m),
+                  limit_m=REJECT_MEAN_ERROR_M, trials_above=sorted(bad))
 
 
 def empty_frames_text(empty) -> str:
@@ -294,6 +313,62 @@ def _history_errors(summary: dict) -> tuple:
     return history[0]["mean_error_m"], last["mean_error_m"], last.get("calibration_frames_error_m", last["mean_error_m"])
 
 
+def _pooled(entries) -> float | None:
+    """Mean marker distance (m) over the solved frames of calibration.json "ik" entries."""
+    rows = [(e["mean_marker_distance_m"], e.get("frames", 0) - e.get("failed_frames", 0)) for e in entries
+            if e.get("mean_marker_distance_m") is not None]
+    n = sum(k for _, k in rows)
+    return sum(m * k for m, k in rows) / n if n > 0 else None
+
+
+def final_errors(ik: dict, history: list) -> dict:
+    """The headline errors (m) of a calibration from its per-trial IK entries (calibration.json
+    "ik", each with "static": bool) and its history: over the motion trials' frames (the headline:
+    a static trial's many frames of one pose would outweigh the motion), the static trial's, every
+    frame's, and the loop's calibration frames'. None where there is nothing to average."""
+    static = next((n for n, e in ik.items() if e.get("static")), None)
+    motion = [e for n, e in ik.items() if n != static]
+    start, every, frames = _history_errors({"iterations": history})
+    return {"motion_m": _pooled(motion) if motion else _pooled(ik.values()), "motion_trials": [n for n in ik if n != static],
+            "static": static, "static_m": _pooled([ik[static]]) if static else None,
+            "every_frame_m": _pooled(ik.values()), "calibration_frames_m": frames}
+
+
+STAGE_FRAMES_RULE = 1
+"""A geometric stage (the loop's, the polish) should fit on at least this many motion frames per
+unknown of its most parametrised segment (its factor(s) and its markers' free offset components):
+poses that differ are what tells a length from its markers' offsets (a static trial is one pose,
+however many frames it has). Fewer is a caution: --frames 2 on gait2392 walk1 + static (its most
+parametrised segment calcn_r: 1 factor and 6 markers' 18 offset components, so 19) fits the walk to
+10.7 mm against 5.7 mm with the default 30 frames."""
+MOTION_ABOVE_FIT = (1.5, 0.002)
+"""The motion trials' final mean error above the calibration frames' by more than this ratio and
+this many metres is a caution: the geometry fits the frames it was fitted on and not the motion
+(--frames 2 on gait2392: 10.7 against 4.8 mm; the default: 5.7 against 6.3 mm)."""
+
+
+def _stage_frames_check(summary: dict, errors: dict) -> dict:
+    """Cautions on what the geometric stages fitted on (`STAGE_FRAMES_RULE`, `MOTION_ABOVE_FIT`)."""
+    stage = summary.get("stage_frames") or {}
+    notes = []
+    need = STAGE_FRAMES_RULE * stage.get("unknowns_per_segment", 0)
+    for key, what in (("loop_motion_frames", "the calibration loop"), ("polish_motion_frames", "the polish")):
+        if key in stage and stage[key] < need:
+            notes.append(f"{what} fitted on {stage[key]} motion frames, fewer than the {need} unknowns of its most "
+                         f"parametrised segment ({stage.get('segment')}): too few poses to tell lengths from marker offsets "
+                         "(more frames: --frames)")
+    motion, fit = errors.get("motion_m"), errors.get("calibration_frames_m")
+    ratio, margin = MOTION_ABOVE_FIT
+    if motion is not None and fit is not None and motion > ratio * fit and motion - fit > margin:
+        notes.append(f"the motion trials fit to {1000 * motion:.1f} mm, far above the {1000 * fit:.1f} mm of the calibration "
+                     f"frames (more than {ratio:g} times and {1000 * margin:.0f} mm): the geometry fits the frames it was "
+                     "fitted on, not the motion (more frames: --frames)")
+    out = {"ok": True, **stage, "motion_m": motion, "calibration_frames_m": fit}
+    if notes:
+        out["caution"] = "; ".join(notes)
+    return out
+
+
 def _polish_check(summary: dict) -> dict:
     """The final geometric stage (the polish) must have converged: one stopped by its iteration
     cap leaves lengths and offsets short of the optimum the intervals describe."""
@@ -307,18 +382,57 @@ def _polish_check(summary: dict) -> dict:
                              iterations=polish["solver_iterations"])}
 
 
+TRIAL_AGREEMENT = {"caution": (2.0, 0.005), "problem": (4.0, 0.010)}
+"""A trial whose mean marker distance is above the other trials' (pooled over their solved frames)
+by more than this ratio and this many metres is a caution, or a problem: one model does not fit
+them all (a static of another subject, markers moved or relabelled between trials). Measured
+(trial against the others, default options): gait2392 walk1 + static 8.2 against 5.7 mm (1.43,
++2.5 mm), gait10dof18musc subject01 walk + static 51.4 against 17.9 mm (2.86, +33 mm: a caution;
+the 30 mm limit already fails it), the whole-body sample's four throws 2.2-2.4 mm (at most 1.09);
+qa21 18, a static of another subject: 11.7 against 0.0 mm (a problem)."""
+
+
+def _trial_agreement_check(trials: dict, frames: dict) -> dict:
+    """Each trial's mean marker distance (m) against the other trials' (`TRIAL_AGREEMENT`); trials:
+    {name: mean m or None}, frames: {name: solved frames}."""
+    named = {n: m for n, m in trials.items() if m is not None and frames.get(n, 0) > 0}
+    if len(named) < 2:
+        return {}
+    found = {}
+    for n, m in named.items():
+        others = sum(v * frames[o] for o, v in named.items() if o != n) / sum(frames[o] for o in named if o != n)
+        for level in ("problem", "caution"):
+            ratio, margin = TRIAL_AGREEMENT[level]
+            if m > ratio * others and m - others > margin:
+                found[n] = (level, m, others)
+                break
+    if not found:
+        return {"trial_agreement": {"ok": True, "limits": TRIAL_AGREEMENT}}
+    text = "; ".join(f"trial {n} fits to {1000 * m:.1f} mm against {1000 * o:.1f} mm for the other trials" for n, (_, m, o) in found.items())
+    text += (" (more than {:g} times and {:.0f} mm): one model does not fit them all; another subject, or markers moved "
+             "or relabelled between trials?")
+    problem = any(level == "problem" for level, _, _ in found.values())
+    ratio, margin = TRIAL_AGREEMENT["problem" if problem else "caution"]
+    out = _check(not problem, text.format(ratio, 1000 * margin), limits=TRIAL_AGREEMENT, trials=sorted(found))
+    if not problem:
+        out["caution"] = text.format(ratio, 1000 * margin)
+    return {"trial_agreement": out}
+
+
 def calibration_health(summary: dict) -> dict:
     """Verdict on a calibration from its summary (calibration.json's content): the final mean
     marker distance, the change from the uniformly scaled start, the segment factors (band and
     bounds), the starting scale against the height, the polish's convergence, and the IK of every
     trial (failed frames, coordinates no measured marker determines)."""
     start, final, same_frames = _history_errors(summary)
+    errors = summary.get("final_error") or final_errors(summary.get("ik") or {}, summary.get("iterations") or [])
     trials = {n: r.get("mean_marker_distance_m") for n, r in (summary.get("ik") or {}).items()}
-    checks = {"mean_error": _mean_error_check(final, "calibration", trials)}
+    headline = errors["motion_m"] if errors.get("static") and errors.get("motion_m") is not None else final
+    checks = {"mean_error": _mean_error_check(headline, "calibration" + (" (motion trials)" if errors.get("static") else ""),
+                                              trials)}
     if start is not None:
-        ratio, margin = WORSE_THAN_START
         same_frames = np.inf if same_frames is None else same_frames  # None: every calibration frame failed
-        checks["improvement"] = _check(same_frames <= max(ratio * start, start + margin),
+        checks["improvement"] = _check(not worse_than_start(start, same_frames),
                                        f"the calibration ended worse than its uniformly scaled start on the calibration "
                                        f"frames ({1000 * start:.1f} -> {1000 * same_frames:.1f} mm)", start_m=start, final_m=same_frames)
     factors = {b: _flat(f) for b, f in summary.get("factors", {}).items()}
@@ -329,10 +443,14 @@ def calibration_health(summary: dict) -> dict:
         checks["offset_box"] = box
     checks.update(_start_check(summary))
     checks.update(_polish_check(summary))
+    stage = _stage_frames_check(summary, errors)
+    if summary.get("stage_frames") or stage.get("caution"):
+        checks["stage_frames"] = stage
     held_out = summary.get("out_of_sample") or {}
     if held_out.get("scheme") == "none" and held_out.get("reason"):
         checks["out_of_sample"] = {"ok": True, "caution": f"out-of-sample error not measured: {held_out['reason']}"}
     ik = summary.get("ik", {})
+    checks.update(_trial_agreement_check(trials, {n: r.get("frames", 0) - r.get("failed_frames", 0) for n, r in ik.items()}))
     if ik:
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()},
                                                         {n: r.get("empty_frames", (0, 0)) for n, r in ik.items()})

@@ -229,3 +229,79 @@ def test_a_z_up_trial_read_as_y_up_lays_the_model_down(shared):
         result = calibrate(model, {"walk": in_zup_lab}, height=1.80, options=CalibrationOptions(frames=5, polish_frames=0))
     health = calibration_health(result_summary(result))
     assert not health["checks"]["upright"]["ok"] and "lies down" in health["problems"][0], health
+
+
+def _walk_and_static(walk_m=0.0107, static_m=0.0032):
+    return {"walk": {"frames": 151, "failed_frames": 0, "mean_marker_distance_m": walk_m, "static": False},
+            "static": {"frames": 300, "failed_frames": 0, "mean_marker_distance_m": static_m, "static": True}}
+
+
+def test_the_headline_error_is_the_motion_trials_not_the_static_frames():
+    """qa21 7: 300 frames of one standing pose outweighed 151 walk frames in the every-frame mean, so
+    a calibration whose walk error doubled read better. The headline is the motion trials'."""
+    from osimcal.health import final_errors
+
+    polished = {"iteration": "polish", "mean_error_m": 0.00534, "calibration_frames_error_m": 0.00484, "frames": 60}
+    errors = final_errors(_walk_and_static(), [{"mean_error_m": 0.0234}, polished])
+    assert errors["motion_m"] == pytest.approx(0.0107) and errors["static_m"] == pytest.approx(0.0032)
+    assert errors["static"] == "static" and errors["motion_trials"] == ["walk"]
+    assert errors["every_frame_m"] == pytest.approx((151 * 0.0107 + 300 * 0.0032) / 451)
+    far = _walk_and_static(walk_m=0.035, static_m=0.004)  # above the 30 mm limit, the every-frame mean below it
+    health = calibration_health(_summary(ik=far, iterations=[{"mean_error_m": 0.05}, dict(polished, mean_error_m=0.0143)]))
+    assert not health["checks"]["mean_error"]["ok"] and "motion trials" in health["problems"][0]
+
+
+def test_a_stage_on_too_few_motion_frames_is_a_caution():
+    stage = {"loop_motion_frames": 2, "loop_frames": 7, "unknowns_per_segment": 19, "segment": "pelvis",
+             "polish_motion_frames": 40, "polish_frames": 60}
+    polished = {"iteration": "polish", "mean_error_m": 0.00534, "calibration_frames_error_m": 0.00484}
+    health = calibration_health(_summary(ik=_walk_and_static(), stage_frames=stage,
+                                         iterations=[{"mean_error_m": 0.0234}, polished]))
+    assert health["trustworthy"]
+    caution = health["checks"]["stage_frames"]["caution"]
+    assert "the calibration loop fitted on 2 motion frames, fewer than the 19 unknowns" in caution and "pelvis" in caution
+    assert "the polish" not in caution  # 40 motion frames
+    assert "the motion trials fit to 10.7 mm, far above the 4.8 mm of the calibration frames" in caution
+    sound = dict(stage, loop_motion_frames=30)
+    health = calibration_health(_summary(ik=_walk_and_static(walk_m=0.0057, static_m=0.0082), stage_frames=sound,
+                                         iterations=[{"mean_error_m": 0.0234}, dict(polished, calibration_frames_error_m=0.0063)]))
+    assert "caution" not in health["checks"]["stage_frames"]
+
+
+@pytest.mark.parametrize("walk_m,static_m,level", [
+    (0.0057, 0.0082, None),  # gait2392 walk1 + static (measured): 1.43 times, +2.5 mm
+    (0.0179, 0.0514, "caution"),  # gait10dof18musc walk + static: 2.86 times, +33 mm (the 30 mm limit fails it)
+    (0.00001, 0.0117, "problem"),  # qa21 18: a static of another subject beside a motion fitted to 0.0 mm
+    (0.0030, 0.0075, None),  # 2.5 times, but only 4.5 mm more
+    (0.0030, 0.0090, "caution"),  # 3 times and 6 mm more
+])
+def test_a_trial_that_fits_far_worse_than_the_others_is_named(walk_m, static_m, level):
+    health = calibration_health(_summary(ik=_walk_and_static(walk_m, static_m),
+                                         iterations=[{"mean_error_m": 0.05}, {"mean_error_m": 0.004}]))
+    check = health["checks"]["trial_agreement"]
+    if static_m > REJECT_MEAN_ERROR_M:  # the motion's 17.9 mm headline passes, the static's 51.4 mm does not
+        assert not health["checks"]["mean_error"]["ok"] and "trial static 51.4 mm is above 30 mm" in health["problems"][0]
+    if level is None:
+        assert check["ok"] and "caution" not in check
+        return
+    words = f"trial static fits to {1000 * static_m:.1f} mm against {1000 * walk_m:.1f} mm for the other trials"
+    if level == "problem":
+        assert not check["ok"] and words in check["problem"] and not health["trustworthy"]
+    else:
+        assert check["ok"] and words in check["caution"]
+
+
+@pytest.mark.parametrize("start_m,final_m,worse", [
+    (3.8e-9, 7.7e-9, False),  # qa21 11: a perfect start and a perfect result, nanometres apart
+    (0.00800, 0.00801, False),  # a good start kept
+    (0.00800, 0.00850, False),  # within 1 mm
+    (0.02000, 0.02200, True),  # 10 % and 2 mm worse
+])
+def test_the_worse_than_start_warning_and_the_verdict_share_one_rule(start_m, final_m, worse):
+    """qa21 11: the warning 'do not use it' came at nanometre differences beside a clean verdict."""
+    from osimcal.calibration.calibrate import _worse_than_start
+
+    polished = {"iteration": "polish", "mean_error_m": final_m, "calibration_frames_error_m": final_m}
+    health = calibration_health(_summary(iterations=[{"mean_error_m": start_m}, polished]))
+    assert health["checks"]["improvement"]["ok"] is not worse
+    assert bool(_worse_than_start(start_m, final_m)) is worse

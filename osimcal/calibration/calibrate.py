@@ -102,6 +102,8 @@ class CalibrationResult:
     start: dict = field(default_factory=dict)  # how the uniform factor was found (osimcal.calibration.start)
     noise_sd: dict = field(default_factory=dict)  # trial -> marker class -> the noise SD (m) the final stage assumed
     options: CalibrationOptions | None = None  # the options it ran with
+    static: str | None = None  # the static trial's name among `ik`, if any
+    stage_frames: dict = field(default_factory=dict)  # motion frames of the geometric stages, unknowns per segment
 
     @property
     def health(self) -> dict:
@@ -366,7 +368,29 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     table = {name: dict(status[name], length_m=value) for name, value in lengths.items()}
     return CalibrationResult(current, model, float(uniform_factor), k, d, labels, ik, history, frames_used, lengths,
                              segment_lengths(model, run.k_base), intervals, weak, notes, converged, run.priors, table,
-                             holdout, anthropometry, start or {}, run.noise_table(), options)
+                             holdout, anthropometry, start or {}, run.noise_table(), options, static,
+                             _stage_frames(run, chosen, pairs if initial is not None else None))
+
+
+def _stage_frames(run, chosen, pairs) -> dict:
+    """The motion (non-static) frames the loop's and the polish's geometric stages fitted on, and
+    the most unknowns one segment has (its factor(s) and its markers' free offset components),
+    for the health check `osimcal.health.STAGE_FRAMES_RULE`."""
+    params = run.params
+    counts = np.zeros(len(params.body_names), dtype=int)
+    for m, _ in params.displacements:
+        if run.model.markers[m].body >= 0:
+            counts[run.model.markers[m].body] += 1
+    for b in np.flatnonzero(params.follows >= 0):
+        if params.groups[params.follows[b]][0] == b:  # the body that owns its factor group
+            counts[b] += 3 if params.per_axis else 1
+    motion = [int(run.trial_names[int(t)] != run.static) for t, _ in chosen]
+    out = {"loop_motion_frames": int(sum(motion)), "loop_frames": len(motion),
+           "unknowns_per_segment": int(counts.max()), "segment": params.body_names[int(counts.argmax())]}
+    if pairs is not None:
+        out.update(polish_motion_frames=int(sum(run.trial_names[int(t)] != run.static for t in pairs[:, 0])),
+                   polish_frames=int(pairs.shape[0]))
+    return out
 
 
 def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -> dict:
@@ -589,8 +613,11 @@ def _finite_or_none(value: float):
 
 
 def _worse_than_start(start: float, final: float) -> list[str]:
-    """A warning when the calibrated geometry fits the loop's frames worse than the uniform start (m)."""
-    if final > start:
+    """A warning when the calibrated geometry fits the loop's frames worse than the uniform start (m)
+    by the health check's rule (`osimcal.health.worse_than_start`: the verdict then fails too)."""
+    from ..health import worse_than_start
+
+    if worse_than_start(start, final):
         return [f"the calibrated model fits the calibration frames worse than the uniformly scaled start "
                 f"({1000 * final:.2f} mm against {1000 * start:.2f} mm): do not use it"]
     return []

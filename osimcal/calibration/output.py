@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_write
-from ..health import calibration_health, median_tilt, undetermined_counts
+from ..health import calibration_health, final_errors, median_tilt, undetermined_counts
 from ..ik import write_ik_outputs
 from ..mesh.lookup import copy_model_meshes
 from ..model.parse import model_element, model_from_tree
@@ -69,7 +69,7 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
                  "mean_marker_distance_m": float(np.nanmean(r.errors[~r.failed])) if (~r.failed).any() else None,
                  "mean_rms_m": float(np.nanmean(r.rms[~r.failed])) if (~r.failed).any() else None,
                  "root_body": r.root_body, "root_tilt_deg": median_tilt(r), "empty_frames": list(r.empty_frames),
-                 "undetermined": undetermined_counts(r)}
+                 "undetermined": undetermined_counts(r), "static": name == result.static}
           for name, r in result.ik.items()}
     offsets = {}
     for i, m in enumerate(model.markers):
@@ -109,6 +109,8 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
         "uncertainty": result.uncertainty,
         "undetermined": result.undetermined,
         "ik": ik,
+        "final_error": final_errors(ik, result.history),
+        "stage_frames": result.stage_frames,
         "warnings": list(result.warnings),
     }
     return {"health": calibration_health(summary), **summary}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..health import final_errors
 from .geometry import segment_lengths
 
 __all__ = ["format_result", "print_result"]
@@ -20,9 +21,22 @@ def _outcome(result) -> str:
                else f"not converged after {n} iterations")
     text = (f"calibration: {verdict}; mean marker distance {1000 * loop[0]['mean_error_m']:.2f} mm with the uniformly "
             f"scaled model -> {1000 * loop[-1]['mean_error_m']:.2f} mm (calibration frames)")
-    if polish:
-        text += f" -> {1000 * polish[-1]['mean_error_m']:.2f} mm (every frame, after the polish on {polish[-1]['frames']} frames)"
+    errors = final_errors(_ik_entries(result), result.history)
+    after = f", after the polish on {polish[-1]['frames']} frames" if polish else ""
+    if errors["static"] and errors["motion_trials"] and errors["motion_m"] is not None:
+        text += f" -> {1000 * errors['motion_m']:.2f} mm (every frame of the motion trials{after})"
+        if errors["static_m"] is not None:
+            text += f"; static trial {errors['static']}: {1000 * errors['static_m']:.2f} mm"
+    elif errors["motion_m"] is not None:
+        text += f" -> {1000 * errors['motion_m']:.2f} mm (every frame{after})"
     return text
+
+
+def _ik_entries(result) -> dict:
+    """calibration.json's "ik" entries, as much of them as `final_errors` reads."""
+    return {name: {"frames": len(r.times), "failed_frames": int(r.failed.sum()), "static": name == result.static,
+                   "mean_marker_distance_m": float(np.nanmean(r.errors[~r.failed])) if (~r.failed).any() else None}
+            for name, r in result.ik.items()}
 
 
 def format_result(result, truth_lengths: dict | None = None) -> str:

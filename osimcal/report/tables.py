@@ -131,17 +131,19 @@ def start_table(results) -> Table:
     calibration frames before and after, and over every frame of every trial at the end."""
     columns = [Column("calibration", "calibration"), Column("uniform_factor", "uniform factor", "{:.4f}"),
                Column("uniform_mm", "uniform start (mm)", "{:.2f}"), Column("calibrated_mm", "calibrated (mm)", "{:.2f}"),
-               Column("final_mm", "final IK, every frame (mm)", "{:.2f}"), Column("out_of_sample_mm", "out of sample (mm)", "{:.2f}")]
+               Column("final_mm", "final IK, every frame of the motion trials (mm)", "{:.2f}"), Column("out_of_sample_mm", "out of sample (mm)", "{:.2f}")]
     rows = []
     for cal in results.calibrations:
         history = [h for h in cal.summary.get("iterations") or [] if h.get("iteration") != "polish"]
-        samples = [e.samples for e in cal.trials.values() if e is not None and e.usable]
+        static = {n for n, e in (cal.summary.get("ik") or {}).items() if e.get("static")}
+        samples = [e.samples for n, e in cal.trials.items() if e is not None and e.usable and (n not in static or len(cal.trials) == 1)]
         final = float(np.concatenate(samples).mean()) if samples else None
         oos = (cal.summary.get("out_of_sample") or {}).get("out_of_sample_mean_m")
         rows.append([cal.name, cal.summary.get("uniform_factor"), _mm(history[0].get("mean_error_m")) if history else None,
                      _mm(history[-1].get("mean_error_m")) if history else None, _mm(final), _mm(oos)])
     note = ("Mean marker distance: on the calibration frames with the uniformly scaled model (iteration 0) and after the "
-            "last iteration; over every frame of the calibration's own trials with the final model (from the .sto files); "
+            "last iteration; over every frame of the calibration's own motion trials with the final model (from the .sto "
+            "files; the static trial's frames, one pose, are left out); "
             "out of sample: on data the calibration did not fit, when calibration.json has it.")
     return Table("start", "Uniform start against the calibrated model", columns, rows, note)
 
