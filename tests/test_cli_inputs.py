@@ -272,3 +272,39 @@ def test_ik_tasks_reads_an_iktaskset_file(tmp_path, capsys, shared):
         err = capsys.readouterr().err
         assert re.search(rf"{re.escape(str(broken))}:\d+: malformed XML", err), err
     assert not (tmp_path / "c.mot").exists() and not (tmp_path / "d.mot").exists()
+def test_scale_setup_that_names_no_output(tmp_path, capsys, shared):
+    """qa21 4: a ScaleTool setup whose outputs are all Unassigned and whose MarkerPlacer is off (Pose2Sim's LSTM
+    setup) exited 0 and wrote nothing. Without -o it is bad input naming why and how to give an output; with -o DIR
+    the scaled model goes there under a default name (the ScaleTool's name + _scaled), the same model as the setup
+    naming an <output_model_file> writes."""
+    import numpy as np
+
+    from osimcal.model import load_model
+
+    original = shared("gait2392", "subject01_Setup_Scale.xml")
+    text = original.read_text().replace("subject01_static.trc", str(original.parent / "subject01_static.trc"))
+    for file in ("gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml"):
+        text = re.sub(rf">\s*{file}\s*<", f">{original.parent / file}<", text)
+    text = re.sub(r"(<MarkerPlacer[^>]*>\s*(<!--.*?-->\s*)?<apply>)\s*true\s*<", r"\1false<", text, flags=re.S)  # placer off
+    named = tmp_path / "named.xml"
+    named.write_text(text)
+    unassigned = re.sub(r"<output_(model|scale)_file>[^<]*</output_(model|scale)_file>",
+                        lambda m: f"<output_{m.group(1)}_file>Unassigned</output_{m.group(1)}_file>", text)
+    setup = tmp_path / "nothing.xml"
+    setup.write_text(unassigned)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OsimcalWarning)
+        assert main(["scale", "--setup", str(setup)]) == 2
+        err = capsys.readouterr().err
+        assert "nothing would be written" in err and "<output_model_file> and <output_scale_file> are Unassigned" in err, err
+        assert "the MarkerPlacer is off" in err and "-o DIR" in err and "subject01_scaled.osim" in err, err
+        assert sorted(p.name for p in tmp_path.iterdir()) == before
+        assert main(["scale", "--setup", str(setup), "-o", str(tmp_path / "out")]) == 0
+        assert "wrote " in capsys.readouterr().out
+        assert main(["scale", "--setup", str(named), "-o", str(tmp_path / "ref")]) == 0
+    a = load_model(tmp_path / "out" / "subject01_scaled.osim")
+    (b_path,) = [p for p in (tmp_path / "ref").glob("*.osim")]
+    b = load_model(b_path)
+    q = np.zeros((1, len(a.coordinates)))
+    np.testing.assert_allclose(a.marker_positions(q), b.marker_positions(q), atol=1e-9)

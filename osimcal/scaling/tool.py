@@ -154,6 +154,10 @@ def run_scale_setup(setup, *, output_dir=None, set_defaults: bool = False, write
     """
     if not isinstance(setup, ScaleSetup):
         setup = read_scale_setup(setup)
+    if write and output_dir is None and not _named_outputs(setup):
+        raise ConfigError(f"{setup.path}: nothing would be written: {_why_nothing(setup)}; give an output folder "
+                          "(osimcal scale --setup ... -o DIR, or output_dir= in Python: the scaled model is written "
+                          f"there as {default_output_name(setup)}) or name an <output_model_file> in the ModelScaler")
     generic = _generic(setup)
     factors = {b.name: np.ones(3) for b in generic.bodies}
     results, scaled = [], generic
@@ -177,16 +181,44 @@ def run_scale_setup(setup, *, output_dir=None, set_defaults: bool = False, write
 
 
 def output_files(setup: ScaleSetup, output_dir=None) -> list:
-    """The files `run_scale_setup(setup, output_dir=...)` writes (paths)."""
+    """The files `run_scale_setup(setup, output_dir=...)` writes (paths): those the setup names, or
+    when it names none, the scaled model under its default name in `output_dir`."""
+    if not _named_outputs(setup):
+        return [Path(output_dir) / default_output_name(setup)] if output_dir is not None else []
     dest = lambda p: _destination(setup, p, output_dir)  # noqa: E731
-    scaler = (setup.output_model_file, setup.output_scale_file) if setup.scaler_apply else ()
-    placer = (setup.output_motion_file, setup.placed_model_file, setup.output_marker_file) if setup.placer_apply else ()
-    return [dest(p) for p in (*scaler, *placer) if p is not None]
+    return [dest(p) for p in _named_outputs(setup)]
+
+
+def _named_outputs(setup: ScaleSetup) -> list:
+    """The outputs the setup names for the stages it applies (an unapplied stage's are ignored, as OpenSim does)."""
+    scaler = [setup.output_model_file, setup.output_scale_file] if setup.scaler_apply else []
+    placer = [setup.output_motion_file, setup.placed_model_file, setup.output_marker_file] if setup.placer_apply else []
+    return [p for p in scaler + placer if p is not None]
+
+
+def _why_nothing(setup: ScaleSetup) -> str:
+    scaler = ("the ModelScaler's <output_model_file> and <output_scale_file> are Unassigned" if setup.scaler_apply
+              else "the ModelScaler is off (<apply>false</apply>)")
+    placer = ("the MarkerPlacer names no output" if setup.placer_apply else
+              "the MarkerPlacer is off (<apply>false</apply>: its output files are ignored, as OpenSim ignores them)")
+    return f"{scaler} and {placer}"
+
+
+def default_output_name(setup: ScaleSetup) -> str:
+    """The scaled model's file name in an output folder when the setup names no output: the
+    ScaleTool's name (the generic model's stem without one) + '_scaled.osim'."""
+    stem = setup.name or (Path(setup.model_file).stem if setup.model_file else "model")
+    return f"{stem if stem.endswith('_scaled') else stem + '_scaled'}.osim"
 
 
 def _write_outputs(run: ScaleRun, output_dir) -> None:
     setup = run.setup
     inputs = setup.input_files
+    if not _named_outputs(setup):  # with an output folder (else refused before any work): the final model there
+        final = run.placement.model if run.placement is not None else run.scaled
+        path = contained(Path(output_dir) / default_output_name(setup), [Path(output_dir)], f"{setup.path}: output")
+        run.written.append(write_model(final, path, inputs=inputs))
+        return
     dest = lambda p: _destination(setup, p, output_dir)  # noqa: E731
     targets = output_files(setup, output_dir)
     if len({Path(p).resolve() for p in targets}) != len(targets):
