@@ -98,9 +98,23 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "x"
 
 
-def _trial_figures(results, problems) -> tuple[dict, dict]:
-    """({file: png} joint angles, {file: png} marker-error heat maps) of each calibration's own trials."""
-    angles, heat = {}, {}
+def _unique(name: str, taken: set) -> str:
+    """`name` (a file name), suffixed _2, _3 ... before its extension when `taken` has it already
+    (compared case-blind, as some file systems do); added to `taken`."""
+    stem, dot, ext = name.rpartition(".")
+    out, n = name, 1
+    while out.lower() in taken:
+        n += 1
+        out = f"{stem}_{n}{dot}{ext}"
+    taken.add(out.lower())
+    return out
+
+
+def _trial_figures(results, problems) -> tuple[dict, dict, dict]:
+    """({file: png} joint angles, {file: png} marker-error heat maps, {file: caption}) of each
+    calibration's own trials. File names are ASCII slugs of the trial names made unique (trials
+    'marche_ü' and 'marche_é' both slug to 'marche'); captions carry the real names."""
+    angles, heat, captions, taken = {}, {}, {}, set()
     several = len(results.calibrations) > 1
     for cal in results.calibrations:
         prefix = f"{_slug(cal.name)}_" if several else ""
@@ -114,11 +128,13 @@ def _trial_figures(results, problems) -> tuple[dict, dict]:
                     problems.append(f"calibration {cal.name}: no joint angles of {trial}: {exc}")
                     png = None
                 if png:
-                    angles[f"report_angles_{prefix}{_slug(trial)}.png"] = png
+                    name = _unique(f"report_angles_{prefix}{_slug(trial)}.png", taken)
+                    angles[name], captions[name] = png, f"joint angles: {title}"
             png = plots.error_heatmap(errors, f"marker error over time: {title}")
             if png:
-                heat[f"report_heatmap_{prefix}{_slug(trial)}.png"] = png
-    return angles, heat
+                name = _unique(f"report_heatmap_{prefix}{_slug(trial)}.png", taken)
+                heat[name], captions[name] = png, f"marker error over time: {title}"
+    return angles, heat, captions
 
 
 OWN_COLUMNS = ("calibrated", "uniform", "generic", "mean", "sd", "reference", "ci95_low", "ci95_high")  # Table 1's LABEL_mm
@@ -151,7 +167,7 @@ def _sections(results, compare, compare_path, problems, references):
               "markers": marker_table(results), "bootstrap": bootstrap_table(results)}
     if results.has_cross:
         tables["cross_matrix"] = cross_table(results)
-    images, angles, heat = {}, {}, {}
+    images, angles, heat, captions = {}, {}, {}, {}
     if plots.available():
         drawn = {"lengths": plots.lengths_plot(results, lengths, references), "trials": plots.trial_bars(tables["trial_errors"]),
                  "time": plots.error_time(results), "convergence": plots.convergence(results),
@@ -159,7 +175,7 @@ def _sections(results, compare, compare_path, problems, references):
         if "cross_matrix" in tables:
             drawn["cross"] = plots.cross_heatmap(tables["cross_matrix"])
         images = {PLOT_FILES[k]: v for k, v in drawn.items() if v}
-        angles, heat = _trial_figures(results, problems)
+        angles, heat, captions = _trial_figures(results, problems)
         images.update(angles)
         images.update(heat)
     else:
@@ -189,10 +205,10 @@ def _sections(results, compare, compare_path, problems, references):
         Section("Calibrated segment factors", tables=[tables["factors"]]),
         Section("Calibrated marker offsets", tables=[tables["offsets"]] if tables["offsets"].rows else [],
                 paragraphs=[] if tables["offsets"].rows else ["No marker was calibrated (no uncertain marker)."]),
-        Section("Joint angles over time", images=[(name, "joint angles: " + name[len("report_angles_"):-4]) for name in angles],
+        Section("Joint angles over time", images=[(name, captions[name]) for name in angles],
                 paragraphs=[] if angles else ["No joint angles: no IK motion (<trial>_ik.mot) with a readable calibrated model."]),
         Section("Marker error over time", images=img("time", "Mean marker error per frame, each trial on its own time axis")
-                + [(name, "marker error over time: " + name[len("report_heatmap_"):-4]) for name in heat]),
+                + [(name, captions[name]) for name in heat]),
         cross,
         Section("Marker error per trial (Figure 3)", tables=[tables["trial_errors"]],
                 images=img("trials", "Mean ± SD of the marker error per trial (the whisker stops at 0)")),

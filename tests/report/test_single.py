@@ -115,3 +115,30 @@ def test_a_rerun_gives_the_report_with_the_references_it_had(gait_outdir, tmp_pa
     err = capsys.readouterr().err
     assert "reference model 'opensim'" in err and "is gone" in err and "--reference" in err, err
     assert "opensim_mm" not in read_csv(moved / "report_lengths.csv")[0]
+
+
+def test_trials_whose_names_slug_alike_keep_their_own_figures(gait_outdir, tmp_path):
+    """qa21 6: trials 'marche_ü' and 'marche_é' (or 'walk 1' and 'walk_1') both slug to one ASCII file
+    name, so one trial's angles plot and heat map replaced the other's. Each keeps its own figure
+    (a suffix on collision), captioned with its real name."""
+    import shutil
+
+    from osimcal import cli
+
+    out = tmp_path / "out"
+    shutil.copytree(gait_outdir, out)
+    summary = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
+    renamed = {"walk1": "marche_ü", "walk2": "marche_é"}
+    summary["ik"] = {renamed.get(n, n): entry for n, entry in summary["ik"].items()}
+    (out / "calibration.json").write_text(json.dumps(summary), encoding="utf-8")
+    for old, new in renamed.items():
+        for suffix in ("_ik.mot", "_marker_errors.sto"):
+            (out / f"{old}{suffix}").rename(out / f"{new}{suffix}")
+    for stale in out.glob("report_*"):
+        stale.unlink()
+    assert cli.main(["-q", "report", str(out)]) == 0
+    for kind in ("angles", "heatmap"):
+        assert (out / f"report_{kind}_marche.png").is_file() and (out / f"report_{kind}_marche_2.png").is_file()
+    text = (out / "report.md").read_text(encoding="utf-8")
+    for name in renamed.values():
+        assert f"joint angles: {name}" in text and f"marker error over time: {name}" in text
