@@ -179,15 +179,32 @@ def _ik_outputs(args, setup):
 
 def _check_ik_outputs(args, setup, output, errors) -> None:
     """Outputs named by a setup stay inside its folder or results directory; -o and --errors differ."""
-    from .atomic import contained, distinct_outputs
+    from .atomic import distinct_outputs
 
     if setup is not None:
-        folders = [setup.path.parent] + ([setup.results_directory] if setup.results_directory else [])
         if not args.output:
-            contained(output, folders, f"{setup.path}: <output_motion_file>")
+            _inside_setup_folders(output, setup, "<output_motion_file>")
         if errors is not None and not args.errors and not args.output:
-            contained(errors, folders, f"{setup.path}: marker errors of <report_errors>")
+            _inside_setup_folders(errors, setup, "the marker errors of <report_errors>")
     distinct_outputs({"the motion (-o)": output, "the marker errors (--errors)": errors})
+
+
+def _inside_setup_folders(path, setup, what: str) -> None:
+    """ConfigError when an output an IK setup names leaves its folder and its <results_directory>
+    (Pose2Sim's setups name '../...' paths), naming each folder once and -o as the way out."""
+    from .atomic import is_inside
+    from .errors import ConfigError
+
+    folders = [setup.path.parent] + ([setup.results_directory] if setup.results_directory else [])
+    if any(is_inside(path, f) for f in folders):
+        return
+    where = f"the setup's folder {setup.path.parent.resolve()}"
+    results = setup.results_directory
+    if results and not (is_inside(results, setup.path.parent) and is_inside(setup.path.parent, results)):  # another folder
+        where += f" and its <results_directory> {results.resolve()}"
+    raise ConfigError(f"{setup.path}: {what} {path} lies outside {where}: osimcal writes a setup's outputs only there "
+                      "(a name with '..' may not leave; OpenSim would write it); -o FILE overrides <output_motion_file> (the motion goes "
+                      "there, the marker errors beside it)")
 
 
 def _cmd_ik(args) -> int:

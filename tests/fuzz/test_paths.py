@@ -126,7 +126,9 @@ def test_ik_setup_outputs_stay_in_the_setups_folders(shared, tmp_path, capsys):
                             "<output_motion_file>../../escaped.mot</output_motion_file>", text))
     before = _snapshot(tmp_path)
     assert cli.main(["-q", "ik", "--setup", str(setup)]) == 2
-    assert "escaped.mot lies outside" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "escaped.mot lies outside the setup's folder" in err and "-o FILE overrides <output_motion_file>" in err, err
+    assert f"the setup's folder {folder.resolve()}: " in err and "results_directory> " not in err, err  # once "outside . or ."
     assert _snapshot(tmp_path) == before
     assert cli.main(["-q", "ik", "--setup", str(setup), "-o", str(folder / "here.mot")]) == 0  # -o decides
     assert (folder / "here.mot").is_file() and not (tmp_path / "escaped.mot").exists()
