@@ -50,6 +50,26 @@ def _frame_counter(display, label: str):
     return lambda done, total: display.step(label, done, total)
 
 
+class _CommandParser(argparse.ArgumentParser):
+    """A sub-command's parser: options may come between its positionals (`calibrate MODEL --height
+    1.8 TRIAL`, as OpenSim users write model, marker set, trial), and what it does not know is an
+    error under its own usage, not the top-level one."""
+
+    _parsing = False
+
+    def parse_known_args(self, args=None, namespace=None):
+        if self._parsing:  # parse_known_intermixed_args parses in two passes through this method
+            return super().parse_known_args(args, namespace)
+        self._parsing = True
+        try:
+            namespace, extras = self.parse_known_intermixed_args(args, namespace)
+        finally:
+            self._parsing = False
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+
 def _parser(sub, name: str, help: str, example: str, description: str | None = None):
     """A sub-command parser whose help ends with an example."""
     p = sub.add_parser(name, help=help, description=description or help[0].upper() + help[1:] + ".",
@@ -767,7 +787,7 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
                     "placements (Muller et al. 2015), inverse kinematics, and OpenSim-compatible outputs.")
     parser.add_argument("--version", action="version", version=f"osimcal {__version__}")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress display (also: osimcal COMMAND -q)")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_CommandParser)
     for name, add in _COMMANDS.items():
         if command in (None, name):
             add(sub)

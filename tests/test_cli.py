@@ -198,3 +198,23 @@ def test_an_existing_output_is_replaced_only_with_overwrite(shared, tmp_path, ca
         assert all(p.read_bytes() == b"a previous run" for p in outputs)
         assert cli.main([*argv, "--overwrite"]) == 0
     assert all(p.read_bytes() != b"a previous run" for p in outputs)
+
+
+def test_options_may_come_between_the_positionals(capsys):
+    """qa21 10: `calibrate MODEL --height 1.8 TRIAL` and `ik MODEL --markers SET.xml TRIAL` failed with
+    'unrecognized arguments: TRIAL' under the top-level usage."""
+    import pytest
+
+    from osimcal.cli import build_parser
+
+    argv = ["calibrate", "m.osim", "--height", "1.8", "--mass", "72.6", "walk1.trc", "walk2.trc", "-o", "x"]
+    args = build_parser(argv).parse_args(argv)
+    assert (args.model, args.trials, args.height, args.mass, args.output) == ("m.osim", ["walk1.trc", "walk2.trc"], 1.8, 72.6, "x")
+    argv = ["ik", "m.osim", "--markers", "set.xml", "walk1.trc", "-o", "x.mot"]
+    args = build_parser(argv).parse_args(argv)
+    assert (args.model, args.markers, args.trial, args.output) == ("m.osim", "set.xml", "walk1.trc", "x.mot")
+    argv = ["ik", "m.osim", "walk1.trc", "--bogus"]
+    with pytest.raises(SystemExit) as info:
+        build_parser(argv).parse_args(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "usage: osimcal ik" in err and "osimcal ik: error: unrecognized arguments: --bogus" in err, err
