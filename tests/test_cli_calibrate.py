@@ -151,14 +151,42 @@ def test_a_non_empty_output_folder_needs_overwrite(first_run, tmp_path):
     status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", cwd=project)
     assert status == 2 and f"output folder {out} is not empty" in err and "--overwrite" in err, err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == listing, "nothing touched"
-    (out / "stale_from_an_older_run.sto").write_text("old")
+    (out / "gone_trial_marker_errors.sto").write_text("old")  # a trial of an older run (no manifest lists it)
+    (out / "my_notes.txt").write_text("subject sheet")  # qa21 9: a lab's notes beside the results were deleted
+    (out / "compare").mkdir()
+    (out / "compare" / "by_hand.csv").write_text("length,mm\n")
     status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", "--overwrite", cwd=project)
     assert status == 0, err[-2000:]
-    assert not (out / "stale_from_an_older_run.sto").exists(), "the whole previous run is replaced"
-    assert sorted(p.relative_to(out) for p in out.rglob("*")) == listing
+    assert not (out / "gone_trial_marker_errors.sto").exists(), "the previous run's files are replaced"
+    assert (out / "my_notes.txt").read_text() == "subject sheet" and (out / "compare" / "by_hand.csv").is_file()
+    assert f"kept in {out} (not written by osimcal's previous run there): compare, my_notes.txt" in err, err
+    kept = {Path("my_notes.txt"), Path("compare"), Path("compare") / "by_hand.csv"}
+    assert sorted(p.relative_to(out) for p in out.rglob("*") if p.relative_to(out) not in kept) == listing
     assert not [p.name for p in project.iterdir() if p.name.startswith(".")], "no staging folder left"
     assert _results(out) == pytest.approx(_results(folder / "out"), abs=1e-9)
     # --overwrite never empties a folder that holds something else than a run
     other = project / "data"
     status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", "-o", other, "--overwrite", cwd=project)
     assert status == 2 and "holds no osimcal run" in err and (other / "throw1.trc").is_file(), err
+
+
+def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
+    """qa21 14: two runs started together into one new folder both exited 0, and the one that finished
+    last replaced the other's results. The folder is taken when a run starts: the second is refused."""
+    from osimcal.errors import ConfigError
+    from osimcal.output_folder import LOCK, claim_output_folder
+
+    out = tmp_path / "race"
+    with claim_output_folder(out) as staging:
+        (staging / "calibration.json").write_text("{}")
+        for overwrite in (False, True):
+            with pytest.raises(ConfigError, match="is taken by another osimcal run"), claim_output_folder(out, overwrite=overwrite):
+                pass
+        assert (out / LOCK).is_file()
+    assert (out / "calibration.json").is_file() and not (out / LOCK).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["race"], "no staging or lock left"
+    with pytest.raises(ConfigError, match="not empty"), claim_output_folder(out):
+        pass
+    with pytest.raises(RuntimeError), claim_output_folder(tmp_path / "failed"):
+        raise RuntimeError("the run failed")
+    assert [p.name for p in tmp_path.iterdir()] == ["race"], "a failed run leaves no folder it made"
