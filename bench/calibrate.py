@@ -4,7 +4,8 @@ OpenSim: ScaleTool with subject01_Setup_Scale.xml (measurement-based factors, ma
 the static trial), then InverseKinematicsTool with subject01_Setup_IK.xml on the walk.
 osimcal: `calibrate` on the static and walk trials from the generic model, outputs written, then
 IK of the walk with the same IK setup. Each runs three times, alternating; prints the fastest wall
-times, the ratio, and the walk's mean marker RMS of each (OpenSim placing its own model at each
+times, the ratio, the time of the whole `osimcal calibrate` command as a user runs it (IK of every
+trial, every output and the report, which OpenSim's tools do not make), and the walk's mean marker RMS of each (OpenSim placing its own model at each
 tool's coordinates is what the test suite checks; here our forward kinematics, equal to
 OpenSim's, measures both).
 Run: python bench/calibrate.py
@@ -12,6 +13,8 @@ Run: python bench/calibrate.py
 
 from __future__ import annotations
 
+import contextlib
+import io
 import shutil
 import tempfile
 import time
@@ -77,6 +80,20 @@ def osimcal_calibrate_and_ik(folder: Path, setup):
     return time.perf_counter() - start, calibrating, result, ik
 
 
+def osimcal_command(folder: Path) -> float:
+    """Seconds of `osimcal calibrate` on the same files, every output and the report included."""
+    from osimcal.cli import main as cli  # noqa: PLC0415
+
+    args = ["calibrate", str(folder / "gait2392_simbody.osim"), str(folder / "subject01_walk1.trc"), "--static",
+            str(folder / "subject01_static.trc"), "--static-range", "1.0", "2.0", "--markers",
+            str(folder / "gait2392_Scale_MarkerSet.xml"), "--mass", "72.6", "-q", "--overwrite", "-o", str(folder / "command")]
+    start = time.perf_counter()
+    with warnings.catch_warnings(), silenced_stdout(), contextlib.redirect_stderr(io.StringIO()):
+        warnings.simplefilter("ignore", OsimcalWarning)
+        cli(args)
+    return time.perf_counter() - start
+
+
 def main(repeat: int = 3) -> None:
     osim = quiet_opensim()
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,12 +102,13 @@ def main(repeat: int = 3) -> None:
             shutil.copy(require_data("gait2392", name), folder / name)
         setup = read_ik_setup(folder / "subject01_Setup_IK.xml")
         # Alternating runs, the fastest of each kept: this 2-core machine's timings vary by ~30 %.
-        theirs, ours, calibrating = [], [], []
+        theirs, ours, calibrating, command = [], [], [], []
         for _ in range(repeat):
             theirs.append(opensim_scale_and_ik(osim, folder))
             total, cal, result, ik = osimcal_calibrate_and_ik(folder, setup)
             ours.append(total)
             calibrating.append(cal)
+            command.append(osimcal_command(folder))
         theirs_rms = walk_rms(folder / "subject01_simbody.osim", folder / "opensim_walk_ik.mot", setup)
         ours_rms = float(np.mean(ik.rms))
     print(f"gait2392 subject01: generic model -> fitted model -> IK of the walk (0.5-2.5 s); fastest of {repeat} runs each")
@@ -98,6 +116,8 @@ def main(repeat: int = 3) -> None:
     print(f"  osimcal calibrate  : {min(ours):6.2f} s (slowest {max(ours):.2f}; calibration {min(calibrating):.2f} s,"
           f" {len(result.history) - 1} iterations + polish), walk marker RMS {1000 * ours_rms:.2f} mm")
     print(f"  time ratio osimcal / OpenSim: {min(ours) / min(theirs):.2f}; error ratio: {ours_rms / theirs_rms:.2f}")
+    print(f"  the whole osimcal calibrate command (IK of both trials, all outputs, the report): {min(command):.2f} s,"
+          f" {min(command) / min(theirs):.2f} x OpenSim's Scale + IK")
 
 
 if __name__ == "__main__":
