@@ -32,7 +32,7 @@ __all__ = ["claim_output_folder", "check_new_files", "RUN_MARKERS", "MANIFEST", 
 #: files that show a folder holds an osimcal run (itself or one level down, as --cross writes)
 RUN_MARKERS = ("calibration.json", "setup_calibrate.xml", "calibration_failed.txt", "report.md")
 #: the list of the entries (files and folders at the top) a run wrote, written last into its folder
-MANIFEST = ".osimcal_run.json"
+MANIFEST = "osimcal_run.json"
 #: made when a run takes a folder, removed when it ends
 LOCK = ".osimcal_run.lock"
 #: names a run wrote, for a folder without a MANIFEST (a run of an older version)
