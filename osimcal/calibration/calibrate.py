@@ -438,7 +438,8 @@ def _prepare(model, trials, static, uniform_factor, options, height=None):
     weights = options.weights
     tracked = [i for i, n in enumerate(names) if n in in_data and (weights is None or weights.get(n, 0) > 0)]
     if not tracked:
-        raise no_markers_error(names, in_data, weights)
+        named = set().union(*(t.names for t in trials.values()))
+        raise no_markers_error(names, in_data, weights, blank=sorted((named - in_data) & set(names)))
     absent = [n for n in names if n not in in_data]
     if absent:
         notes.append(f"model markers with no data in any trial, not used: {', '.join(absent)}")
@@ -465,12 +466,14 @@ def _with_data(trial) -> set:
     return {n for n, b in zip(trial.names, blank) if not b}
 
 
-def no_markers_error(names, in_data, weights) -> ConfigError:
-    """The error for trials that share no (weighted) marker with the model, listing both sides."""
+def no_markers_error(names, in_data, weights, blank=()) -> ConfigError:
+    """The error for trials that share no (weighted) marker with the model, listing both sides;
+    blank : model markers the trials name but hold no data for in any frame."""
     weighted = "" if weights is None else f"; weighted markers: {', '.join(sorted(weights)) or 'none'}"
+    empty = f"; the trials name {len(blank)} of the model's markers but hold no data for them in any frame ({', '.join(blank)})" if blank else ""
     return ConfigError(f"no model marker appears in the trials: the model has {len(names)} "
-                       f"({', '.join(names) or 'none: attach a marker set with --markers'}); the trials have {len(in_data)} "
-                       f"({', '.join(sorted(in_data)) or 'none'}){weighted}")
+                       f"({', '.join(names) or 'none: attach a marker set with --markers'}); the trials have {len(in_data)} with data "
+                       f"({', '.join(sorted(in_data)) or 'none'}){empty}{weighted}")
 
 
 def _parameters(model, tracked, options, tied):

@@ -154,7 +154,7 @@ def test_bad_input(gait, real_case):
     with pytest.raises(ConfigError, match="nothing to calibrate"):
         calibrate_trials(gait, {"walk": walk}, options=CalibrationOptions(uncertain={}, tied=tuple(gait.body_names)))
     lost = dataclasses.replace(walk, positions=np.full_like(walk.positions, np.nan))
-    with pytest.raises(ConfigError, match="failed"):
+    with pytest.raises(ConfigError, match="no data for them in any frame"):
         _quiet_calibrate(gait, {"walk": lost})
     with pytest.raises(ConfigError, match="subset"):
         calibrate_trials(gait, {"walk": walk}, options=CalibrationOptions(subset="bogus"))
