@@ -11,16 +11,15 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
 from ..atomic import atomic_write
-from ..errors import ConfigError, OsimcalWarning, OsimParseError, did_you_mean
+from ..errors import ConfigError, OsimParseError
 from ..model.parse import document_element
-from ..model.xmlutil import child, describe, elements, float_of, range_of, text_of
+from ..model.xmlutil import check_known, child, describe, elements, float_of, range_of, text_of
 from ..validate import check_options, check_subject
 from .calibrate import CalibrationOptions
 from .priors import as_spec
@@ -119,24 +118,11 @@ RETIRED = ("regularisation",)
 """Elements older versions wrote that are no longer used: read with a warning."""
 
 
-def _check_elements(tool, path) -> None:
-    """OsimParseError naming the line of an element the tool does not know (the closest known name
-    suggested); a warning for a retired one."""
-    for el in tool:
-        if not isinstance(el.tag, str) or el.tag in _ELEMENTS:
-            continue
-        if el.tag in RETIRED:
-            warnings.warn(f"{path}:{el.sourceline}: <{el.tag}> is no longer used, ignored", OsimcalWarning, stacklevel=3)
-            continue
-        raise OsimParseError(path, f"unknown element <{el.tag}> in <{TOOL}>{did_you_mean(el.tag, _ELEMENTS)}; "
-                                   "docs/setup.md lists the elements", el.sourceline)
-
-
 def read_setup(path) -> CalibrationSetup:
     """Read a calibration setup file (paths relative to its folder)."""
     path = Path(path)
     tool = document_element(path, TOOL, "not an osimcal calibration setup")
-    _check_elements(tool, path)
+    check_known(tool, _ELEMENTS, path, retired=RETIRED, where="docs/setup.md lists the elements")
     base = path.parent
     values = {}
     for tag, name, kind, _ in _OPTION_FIELDS:

@@ -8,10 +8,11 @@ every error.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
-from ..errors import OsimParseError, did_you_mean
+from ..errors import OsimcalWarning, OsimParseError, did_you_mean
 from ..validate import bad_range
 
 __all__ = ["elements", "child", "text_of", "floats_of", "float_of", "range_of", "bool_of", "describe", "check_known"]
@@ -37,13 +38,20 @@ def describe(element) -> str:
     return f"<{element.tag} name=\"{name}\">" if name is not None else f"<{element.tag}>"
 
 
-def check_known(parent, known, path) -> None:
+def check_known(parent, known, path, *, retired=(), where: str | None = None) -> None:
     """OsimParseError naming the line of the first child element of `parent` whose tag is not in
-    `known` (the closest known name suggested): a misspelt setting would otherwise be ignored."""
+    `known` (the closest known name suggested): a misspelt setting would otherwise be ignored.
+    retired : tags older versions wrote, read with a warning and ignored; where : where the
+    elements are listed (default: the list itself)."""
     for el in elements(parent):
-        if el.tag not in known:
-            raise OsimParseError(path, f"unknown element <{el.tag}> in {describe(parent)}{did_you_mean(el.tag, known)}; "
-                                       f"known: {', '.join(sorted(known))}", el.sourceline)
+        if el.tag in known:
+            continue
+        if el.tag in retired:
+            warnings.warn(f"{path}:{el.sourceline}: <{el.tag}> is no longer used, ignored", OsimcalWarning, stacklevel=3)
+            continue
+        listed = where or f"known: {', '.join(sorted(known))}"
+        raise OsimParseError(path, f"unknown element <{el.tag}> in {describe(parent)}{did_you_mean(el.tag, known)}; {listed}",
+                             el.sourceline)
 
 
 def text_of(parent, tag: str, default: str | None = None) -> str | None:
