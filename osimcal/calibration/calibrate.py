@@ -434,7 +434,7 @@ def _prepare(model, trials, static, uniform_factor, options, height=None):
     if len(units - {None}) > 1:
         notes.append(f"trials were recorded in different units ({', '.join(sorted(u for u in units if u))}); all were converted to metres")
     names = model.marker_names
-    in_data = set().union(*(_with_data(t) for t in trials.values()))  # a blank column is no data
+    in_data = set().union(*(t.names_with_data() for t in trials.values()))  # a blank column is no data
     weights = options.weights
     tracked = [i for i, n in enumerate(names) if n in in_data and (weights is None or weights.get(n, 0) > 0)]
     if not tracked:
@@ -458,12 +458,6 @@ def _prepare(model, trials, static, uniform_factor, options, height=None):
               options, _pools(trials, trial_names, static, measured, tracked, options), height)
     run.set_parameters(params)
     return run, notes
-
-
-def _with_data(trial) -> set:
-    """Names of the trial's markers with data in some frame."""
-    blank = np.isnan(trial.positions[..., 0]).all(axis=0)
-    return {n for n, b in zip(trial.names, blank) if not b}
 
 
 def no_markers_error(names, in_data, weights, blank=()) -> ConfigError:

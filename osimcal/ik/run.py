@@ -176,12 +176,6 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
     return tracked, notes
 
 
-def _with_data(trial: MarkerTrajectories, names) -> tuple[list, list]:
-    """(names with data in some frame, names with data in none) of `names` (trial markers)."""
-    empty = np.isnan(trial.select(list(names)).positions[..., 0]).all(axis=0) if names else np.zeros(0, bool)
-    return [n for n, e in zip(names, empty) if not e], [n for n, e in zip(names, empty) if e]
-
-
 def _coverage(model, problem: IKProblem, intended) -> tuple[np.ndarray, list]:
     """(expected (F,): the free columns some intended marker (tracked, with data or not) moves,
     or a task or constraint determines; names of the free coordinates not expected: the marker
@@ -208,7 +202,8 @@ def _build_problem(model, trial, weights, coordinate_tasks, coordinate_values, c
     every frame (`_coverage`)."""
     tracked, notes = _tracked_markers(model, trial, weights)
     intended = [n for n in model.marker_names if n in tracked]
-    names, empty = _with_data(trial, intended)
+    with_data = set(trial.names_with_data())
+    names, empty = [n for n in intended if n in with_data], [n for n in intended if n not in with_data]
     if empty:
         notes.append(f"marker{'s' if len(empty) > 1 else ''} {', '.join(empty)}: no data in any frame (not tracked)")
     if not names:

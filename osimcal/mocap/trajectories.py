@@ -142,6 +142,11 @@ class MarkerTrajectories:
         meta = dict(self.metadata, first_frame=int(self.metadata.get("first_frame", 1)) + first)
         return dataclasses.replace(self, times=self.times[keep], positions=self.positions[keep], metadata=meta)
 
+    def names_with_data(self) -> tuple[str, ...]:
+        """The markers with data in some frame (a column blank in every frame is no data)."""
+        blank = np.isnan(self.positions[..., 0]).all(axis=0)
+        return tuple(n for n, b in zip(self.names, blank) if not b)
+
     def empty_ends(self) -> tuple[int, int]:
         """(start, end): how many frames at the start and at the end hold no marker at all."""
         present = np.flatnonzero(~np.isnan(self.positions[..., 0]).all(axis=1))
