@@ -14,7 +14,7 @@ alone (no mesh found, no markers) are no height: joint centres miss the feet and
 The extent is a height only if the model is a standing body (`standing_problem`): it lies within
 `STATURE_RANGE_M` and the model's root body (the one joined to the ground that carries the most
 bodies: the pelvis) has legs below it and a trunk and head above it, its origin between
-`ROOT_BAND` of the extent above the lowest point. An arm, a leg or a shoulder model is refused
+`ROOT_BAND` of the extent above the lowest point (`TWO_LEGS_TOP` with two legs). An arm, a leg or a shoulder model is refused
 (`ConfigError`: arm26 measures 0.57 m from its markers, a factor 3.14 for 1.80 m); give the stature
 of the person it was built from (``model_height_m=`` / ``--model-height``), which is never checked.
 """
@@ -32,7 +32,7 @@ from ..validate import check_height, check_mass
 from .rules import positive, scale_model
 
 __all__ = ["model_height", "measure_height", "height_measure", "standing_problem", "uniform_scale", "check_height",
-           "STATURE_RANGE_M", "ROOT_BAND"]
+           "STATURE_RANGE_M", "ROOT_BAND", "TWO_LEGS_TOP"]
 
 STATURE_RANGE_M = (0.9, 2.2)
 """A standing body's height (m) measured on a generic model: from a toddler (WHO Child Growth
@@ -46,6 +46,16 @@ Biomechanics and Motor Control of Human Movement, 4th ed., fig. 4.1), so the leg
 the height below the pelvis and the trunk and head the rest above it. The 17 whole-body models in
 ../shared/data and models/ put it at 0.51-0.66; legs-only models at 0.86-0.92 (no trunk or head
 above), arm and shoulder models at 0.73-1.0 or 0.04-0.38 (no legs below)."""
+TWO_LEGS_TOP = 0.80
+"""The highest root fraction of a model with two legs (two of the root body's child chains reach
+within `FLOOR_SHARE` of the lowest point): its highest points may be its shoulders rather than
+its head, when only markers measure it (no head marker, no mesh found: OpenCap's Lai and
+Rajagopal marker sets), and the shoulder stands at 0.818 of the stature (Drillis & Contini): the
+hip at 0.530 / 0.818 = 0.65 of such an extent, 0.70 on the generic LaiArnold2017 model, more on a
+long-legged subject. Two legs without a trunk (legs-only models) put it at 0.86-0.92; an arm
+hangs as one chain, so arm26 with its meshes (0.73) keeps `ROOT_BAND`."""
+FLOOR_SHARE = 0.10
+"""Fraction of the extent above the lowest point within which a chain reaches the floor."""
 
 
 def _up(model) -> np.ndarray:
@@ -107,30 +117,44 @@ def height_measure(model, *, search_paths=(), meshes: bool = True, subject_heigh
     """(height m, what it was measured from, meshes used, mesh files not found), without warnings;
     raises `ConfigError` when the model is not a standing body (`standing_problem`; the message
     names the factor `subject_height` / height when the subject height is given)."""
-    heights, root_up, used, missing = _heights_up(model, search_paths, meshes)
+    heights, bodies, root_up, used, missing = _heights_up(model, search_paths, meshes)
     what = f"{used} body meshes, {len(model.markers)} markers and {len(model.bodies)} body origins"
-    problem = standing_problem(model, heights, root_up) if used or model.markers else ""  # origins alone: see measure_height
+    problem = standing_problem(model, heights, root_up, bodies) if used or model.markers else ""  # origins alone: see measure_height
     if problem:
         raise ConfigError(_not_standing(model, problem, float(heights.max() - heights.min()), what, missing, subject_height))
     return float(heights.max() - heights.min()), what, used, missing
 
 
-def standing_problem(model, heights: np.ndarray, root_up: float) -> str:
+def standing_problem(model, heights: np.ndarray, root_up: float, bodies: np.ndarray | None = None) -> str:
     """Why points at `heights` (m along up) with the root body's origin at `root_up` are not a
     standing body ('' if they are): an extent outside `STATURE_RANGE_M`, or a root outside
-    `ROOT_BAND` of it."""
+    `ROOT_BAND` of it (up to `TWO_LEGS_TOP` with two legs: `bodies` (same shape) the body index
+    of each point)."""
     lo, hi = float(np.min(heights)), float(np.max(heights))
     s_lo, s_hi = STATURE_RANGE_M
     if not s_lo <= hi - lo <= s_hi:
         return f"{hi - lo:.3f} m outside the {s_lo:g}-{s_hi:g} m of a standing person"
     where = (root_up - lo) / (hi - lo)
-    b_lo, b_hi = ROOT_BAND
+    b_lo, b_hi = ROOT_BAND[0], TWO_LEGS_TOP if bodies is not None and _legs(model, heights, bodies) >= 2 else ROOT_BAND[1]
     if not b_lo <= where <= b_hi:
         root = model.bodies[_root(model)].name
         lacks = "too little below it for legs" if where < b_lo else "too little above it for a trunk and head"
         return (f"its root body '{root}' at {100 * where:.0f} % of the extent above the lowest point, {lacks} "
                 f"(a standing person's pelvis is at {100 * b_lo:.0f}-{100 * b_hi:.0f} %)")
     return ""
+
+
+def _legs(model, heights: np.ndarray, bodies: np.ndarray) -> int:
+    """How many of the root body's child chains hold a point within `FLOOR_SHARE` of the extent
+    above the lowest point (the legs of a standing body)."""
+    root = _root(model)
+    chain = np.full(len(model.bodies), -1)  # the root's child each body descends from
+    for i, body in enumerate(model.bodies):  # topological order: parents first
+        chain[i] = i if body.parent == root else chain[body.parent] if body.parent != GROUND else -1
+    lo, hi = float(np.min(heights)), float(np.max(heights))
+    low = heights <= lo + FLOOR_SHARE * (hi - lo)
+    on_chain = (bodies >= 0) & low
+    return len(set(chain[bodies[on_chain]].tolist()) - {-1})
 
 
 def _not_standing(model, problem: str, extent: float, what: str, missing: list, subject_height) -> str:
@@ -154,16 +178,18 @@ def _root(model) -> int:
     return max(roots, key=lambda i: carried[i]) if roots else 0
 
 
-def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, float, int, list]:
+def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, np.ndarray, float, int, list]:
     """(heights m along up of the body origins, markers and mesh vertices in the default pose,
-    that of the root body's origin, meshes used, mesh files not found)."""
+    the body index of each (-1: ground), that of the root body's origin, meshes used, mesh files
+    not found)."""
     from ..mesh.lookup import find_mesh, load_mesh
 
     state = kinematic_state(model, model.default_q[None])
     up = _up(model)
-    heights = [state.p[0, :-1] @ up]
+    heights, bodies = [state.p[0, :-1] @ up], [np.arange(len(model.bodies))]
     if model.markers:
         heights.append(model.marker_positions(model.default_q[None])[0] @ up)
+        bodies.append(np.array([m.body for m in model.markers]))
     used, missing = 0, []
     if meshes:
         for b, body in enumerate(model.bodies):
@@ -175,8 +201,9 @@ def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, float, i
                 local = np.asarray(load_mesh(path).vertices, dtype=float) * mesh.scale_factors
                 in_body = local @ mesh.X_B_F[:3, :3].T + mesh.X_B_F[:3, 3]
                 heights.append((in_body @ state.R[0, b].T + state.p[0, b]) @ up)
+                bodies.append(np.full(len(local), b))
                 used += 1
-    return np.concatenate(heights), float(state.p[0, _root(model)] @ up), used, missing
+    return np.concatenate(heights), np.concatenate(bodies), float(state.p[0, _root(model)] @ up), used, missing
 
 
 def uniform_scale(model, height: float, mass=None, *, model_height_m: float | None = None, search_paths=()):

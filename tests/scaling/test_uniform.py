@@ -13,6 +13,7 @@ from osimcal.model import load_model
 from osimcal.model.write import write_model
 from osimcal.scaling import model_height, run_scale_setup, scale_model, uniform_scale
 from osimcal.scaling.uniform import measure_height
+from tests.conftest import shared_path
 from tests.scaling.helpers import compare
 
 
@@ -155,6 +156,35 @@ def test_whole_body_models_stand(shared, parts):
         warnings.simplefilter("ignore")
         model = load_model(shared(*parts))
         assert 1.3 < model_height(model, search_paths=[shared("Geometry")]) < 1.95
+
+
+def test_a_body_measured_to_its_shoulders_stands():
+    """OpenCap's LaiArnold2017 model, measured from its markers alone (no head marker, no mesh
+    found), tops out at the shoulders: its pelvis sits at 70 % of that extent, and on a subject
+    with longer legs and a shorter trunk above it, past the 35-70 % a head-high extent allows. With
+    two legs reaching the floor it is still a standing body; arm26 with its meshes (one chain
+    hanging from its root, 73 %) still is not (test above)."""
+    from osimcal.kinematics.forward import kinematic_state
+    from osimcal.scaling.uniform import TWO_LEGS_TOP, height_measure
+
+    path = shared_path("corpus", "opencap", "LaiArnoldModified2017_contacts.osim")
+    if not path.exists():
+        pytest.skip(f"needs ../shared: {path}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(path)
+        legs = ("femur", "patella", "tibia", "talus", "calcn", "toes")
+        subject = scale_model(model, {b.name: 1.08 if b.name.startswith(legs) else 0.92 for b in model.bodies})
+        for m, extent in ((model, 1.645), (subject, None)):
+            height, what, used, _ = height_measure(m, meshes=False)
+            assert used == 0 and "43 markers" in what
+            if extent is not None:
+                assert height == pytest.approx(extent, abs=1e-3)
+        bodies = {b.name: i for i, b in enumerate(subject.bodies)}
+        state = kinematic_state(subject, subject.default_q[None])
+        up = state.p[0, bodies["pelvis"], 1]
+        lowest = subject.marker_positions(subject.default_q[None])[0][:, 1].min()
+        assert 0.70 < (up - lowest) / height < TWO_LEGS_TOP  # past the head-high band, not a legs-only model
 
 
 @pytest.mark.parametrize("name", ["wholebody.osim", "wholebody_sc.osim"])
