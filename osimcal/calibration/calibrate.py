@@ -360,6 +360,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     notes += _worse_than_start(history[0]["mean_error_m"], loop_error)
     status = length_status(model, run.params, options.tied, run.detected)
     intervals = _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status)
+    notes += _prior_set_notes(intervals["lengths_m"])
     lengths = segment_lengths(model, k)
     anthropometry = _z_scores(run.anthropometry, lengths)
     for n in notes:
@@ -410,7 +411,7 @@ def _uncertainty(run, current, ik, pairs, theta, q_fit, final_problem, status) -
                                 detected=run.detected, precision=precision)
     systematic = skin + ties  # what no resample of the frames can show
     covariance = repeat_covariance(run, final_problem, theta, q_fit, pairs, precision, repeats) + systematic
-    intervals = posterior_intervals(run, theta, precision, status, covariance)
+    intervals = posterior_intervals(run, theta, precision, status, final_problem, covariance)
     if run.options.bootstrap:
         intervals = bootstrap_intervals(run, current, ik, pairs, theta, precision, status, final_problem, covariance, systematic)
     intervals["pose_repeats"] = {run.trial_names[t]: r for t, r in repeats.items()}
@@ -596,6 +597,22 @@ def _bound_notes(run, theta) -> list[str]:
         out.append("marker offsets more than 3 prior SDs from their model site (the data pull them there: check the marker's "
                    "placement or class, or the model): " + ", ".join(items))
     return out
+
+
+PRIOR_SET_SHARE = 0.5
+"""A measured length whose posterior variance is more than this share the priors' is reported as
+set mostly by the priors (`osimcal.calibration.intervals.prior_share`)."""
+
+
+def _prior_set_notes(lengths: dict) -> list[str]:
+    """A warning naming the measured lengths that the priors set more than the data do."""
+    items = [f"{name} ({100 * s['prior_share']:.0f} %)" for name, s in lengths.items() if s["prior_share"] > PRIOR_SET_SHARE]
+    if not items:
+        return []
+    return ["lengths set mostly by the priors, not by the data (the priors' share of their variance): " + ", ".join(items)
+            + ". The markers leave these open: each value follows where the marker priors expect the segment's markers, so a "
+            "marker placed off its usual site biases it (its interval allows for this); more markers on the segment would "
+            "measure it"]
 
 
 def _calibration_frames_error(run, ik, chosen) -> float:

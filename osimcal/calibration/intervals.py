@@ -45,7 +45,7 @@ from .joint import joint_precision
 from .stage1 import posterior_covariance, prior_parts
 from .subsets import block_bootstrap
 
-__all__ = ["posterior_intervals", "bootstrap_intervals", "repeat_covariance", "trial_repeats", "pose_repeats"]
+__all__ = ["posterior_intervals", "bootstrap_intervals", "repeat_covariance", "trial_repeats", "pose_repeats", "prior_share"]
 
 
 def _stats(estimate, sd, mean=None, **parts) -> dict:
@@ -72,9 +72,19 @@ def _prior_precision(problem, theta) -> np.ndarray:
     return J.T @ J
 
 
-def _table(run, theta, variance_of, status, estimate_of=None, mean_of=None):
+def prior_share(C, P, row) -> float:
+    """The priors' share (0-1) of the posterior variance of the quantity d/d theta = row: the
+    posterior covariance C splits exactly into what the data's precision H and the priors' P give,
+    C = C H C + C P C, so the share is row C P C row / row C row. Near 0 the data measure the
+    quantity; near 1 only the priors set it (a noiseless trial would not pin it down either)."""
+    Ca = C @ row
+    total = float(row @ Ca)
+    return float(Ca @ P @ Ca) / total if total > 0 else 1.0
+
+
+def _table(run, theta, variance_of, status, share_of, mean_of=None):
     """The intervals dict from functions giving each quantity's variance (of a row of the
-    Jacobians), its estimate and resample mean."""
+    Jacobians), each length's prior share (`share_of` of its row) and each resample mean.""" 
     names, J_length, J_factor = _jacobians(run, theta)
     k, _ = run.geometry_of(theta)
     lengths = segment_lengths(run.model, k)
@@ -97,7 +107,7 @@ def _table(run, theta, variance_of, status, estimate_of=None, mean_of=None):
     for i, name in enumerate(names):
         if status[name]["measured"]:
             out_lengths[name] = _stats(lengths[name], np.sqrt(variance_of(J_length[i], ("length", i))),
-                                       None if mean_of is None else mean_of(("length", i)))
+                                       None if mean_of is None else mean_of(("length", i)), prior_share=share_of(J_length[i]))
     return {"factors": factors, "offsets_m": offsets, "lengths_m": out_lengths}
 
 
@@ -152,11 +162,17 @@ def trial_repeats(run, ik, fitted) -> dict:
     return out
 
 
-def posterior_intervals(run, theta, precision, status, covariance=None) -> dict:
-    """Intervals from the posterior covariance inv(precision) at the MAP estimate theta, or from
-    `covariance` (`repeat_covariance`) when given."""
+def _share_of(precision, problem, theta):
+    """row -> `prior_share` of the posterior inv(precision), the priors of `problem` at theta."""
+    C, P = posterior_covariance(precision), _prior_precision(problem, theta)
+    return lambda row: prior_share(C, P, row)
+
+
+def posterior_intervals(run, theta, precision, status, problem, covariance=None) -> dict:
+    """Intervals from the posterior covariance inv(precision) at the MAP estimate theta of
+    `problem`, or from `covariance` (`repeat_covariance`) when given."""
     C = posterior_covariance(precision) if covariance is None else covariance
-    table = _table(run, theta, lambda row, key: float(row @ C @ row), status)
+    table = _table(run, theta, lambda row, key: float(row @ C @ row), status, _share_of(precision, problem, theta))
     return dict(table, method="the posterior" if covariance is None else "the posterior, poses that repeat counted once", resamples=0)
 
 
@@ -208,7 +224,8 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
         spread = np.var(values[key], ddof=1) if len(samples) > 1 else 0.0
         return float(max(spread + row @ bias @ row, row @ floor @ row))
 
-    table = _table(run, theta, variance_of, status, mean_of=lambda key: float(np.mean(values[key])))
+    table = _table(run, theta, variance_of, status, _share_of(precision, final_problem, theta),
+                   mean_of=lambda key: float(np.mean(values[key])))
     dynamic = [t for t in blocks if run.trial_names[t] != run.static]
     return dict(table, method="the larger of the posterior (poses that repeat counted once) and the bootstrap + the prior's share", resamples=int(run.options.bootstrap),
                 block_frames={run.trial_names[t]: int(b) for t, b in blocks.items()}, trials_resampled=len(dynamic) > 1)

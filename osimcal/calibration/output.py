@@ -19,7 +19,7 @@ from ..mesh.lookup import copy_model_meshes
 from ..model.parse import model_element, model_from_tree
 from ..model.xmlutil import child, elements
 from ..model.write import write_model
-from .calibrate import CalibrationResult
+from .calibrate import PRIOR_SET_SHARE, CalibrationResult
 from .geometry import location_in_frame, segment_lengths
 
 __all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
@@ -85,7 +85,9 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
         row = {"length_m": entry["length_m"], "uniform_m": result.generic_lengths[name], "measured": entry["measured"],
                "reason": entry["reason"]}
         if entry["measured"] and name in intervals:
-            row.update(sd_m=intervals[name]["std"], ci95=intervals[name]["ci95"])
+            share = intervals[name]["prior_share"]
+            row.update(sd_m=intervals[name]["std"], ci95=intervals[name]["ci95"], prior_share=share,
+                       measured_by="the priors" if share > PRIOR_SET_SHARE else "the data")
         elif not entry["measured"]:
             row["follows"] = entry["follows"]
         lengths[name] = row

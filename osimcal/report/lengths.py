@@ -144,10 +144,19 @@ def gather_lengths(results, problems: list) -> LengthRows:
         table = summary.get("lengths") or {}
         intervals[cal.name] = {labels.get(k, k): tuple(v["ci95"]) for k, v in boot.items() if v.get("ci95")}
         intervals[cal.name].update({labels.get(k, k): tuple(v["ci95"]) for k, v in table.items() if v.get("ci95")})
-        status[cal.name] = {labels.get(k, k): ("measured" if v.get("measured", True) else f"follows {v.get('follows', 'its parent')}")
-                            for k, v in table.items() if "measured" in v}
+        status[cal.name] = {labels.get(k, k): _status(v) for k, v in table.items() if "measured" in v}
     named_first = [r for r in rows if r[0] in PAPER_LENGTHS] + [r for r in rows if r[0] not in PAPER_LENGTHS]
     return LengthRows(named_first, values, generic, uniform, intervals, status)
+
+
+def _status(entry: dict) -> str:
+    """What a calibration's lengths table says of one length: measured (mostly by the priors, when
+    they set it more than the data), or the segment it follows."""
+    if not entry.get("measured", True):
+        return f"follows {entry.get('follows', 'its parent')}"
+    if entry.get("measured_by") == "the priors":
+        return f"measured, {100 * entry['prior_share']:.0f} % by the priors"
+    return "measured"
 
 
 def reference_lengths(references: dict) -> dict:

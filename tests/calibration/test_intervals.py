@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from osimcal.calibration import intervals
 from osimcal.calibration.intervals import pose_repeats, repeat_covariance
@@ -64,3 +65,15 @@ def test_repeat_covariance_counts_a_repeating_trials_information_once(monkeypatc
     np.testing.assert_allclose(V, C @ (3 * H0 + (precision - H0)) @ C, rtol=1e-9, atol=1e-12)
     assert np.linalg.eigvalsh(V - C).min() > -1e-12  # never narrower
     assert np.linalg.eigvalsh(3 * C - V).min() > -1e-12  # at most the trial counted three times less
+
+
+def test_prior_share_splits_the_posterior_between_data_and_priors():
+    """Two parameters: the data measure the first as well as its prior does (share 1/2), say
+    nothing of the second (share 1), and a hundred times better than the prior on a third (1/101);
+    a combination's share is its variance-weighted mix."""
+    data, prior = np.diag([1.0, 0.0, 100.0]), np.eye(3)
+    C = np.linalg.inv(data + prior)
+    shares = [intervals.prior_share(C, prior, row) for row in np.eye(3)]
+    assert np.allclose(shares, [0.5, 1.0, 1.0 / 101.0], rtol=1e-12)
+    both = np.array([1.0, 1.0, 0.0])  # variances 1/2 and 1, prior parts 1/4 and 1
+    assert intervals.prior_share(C, prior, both) == pytest.approx(1.25 / 1.5, rel=1e-12)

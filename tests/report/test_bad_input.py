@@ -176,7 +176,7 @@ def test_without_matplotlib_the_report_has_tables_only(copy, monkeypatch):
 def test_health_verdict_priors_and_undetermined_lengths_are_shown(gait_outdir, tmp_path, capsys):
     """calibration.json's shared fields (COORDINATION.md): "health" at the very top of the report,
     never "Problems: none" beside a poor verdict; marker priors in the offsets table; lengths the
-    motion does not determine said to follow their parent."""
+    motion does not determine said to follow their parent, those the priors set said to be."""
     out = tmp_path / "out"
     shutil.copytree(gait_outdir, out)
     summary = json.loads((out / "calibration.json").read_text())
@@ -184,7 +184,8 @@ def test_health_verdict_priors_and_undetermined_lengths_are_shown(gait_outdir, t
     summary["health"] = {"trustworthy": False, "problems": ["the thighs stop at their bounds"], "checks": {}}
     summary["markers"] = {marker: {"class": "landmark", "sigma_m": 0.005, "free_axes": "xz", "offset_m": [0.01, 0.0, 0.0],
                                    "source": "name rule"}}
-    summary["lengths"] = {"femur_r->tibia_r": {"measured": True}, "pelvis->femur_r": {"measured": False, "follows": "pelvis"}}
+    summary["lengths"] = {"femur_r->tibia_r": {"measured": True}, "pelvis->femur_r": {"measured": False, "follows": "pelvis"},
+                          "calcn_r->toes_r": {"measured": True, "prior_share": 0.97, "measured_by": "the priors"}}
     (out / "calibration.json").write_text(json.dumps(summary))
     assert cli.main(["report", str(out)]) == 0
     assert "report: NOT TRUSTWORTHY:\n  - walk1+walk2: the thighs stop at their bounds" in capsys.readouterr().err
@@ -199,4 +200,5 @@ def test_health_verdict_priors_and_undetermined_lengths_are_shown(gait_outdir, t
     assert offsets[marker]["source"] == "name rule" and offsets[marker]["free_axes"] == "xz"
     lengths = {r["length"]: r for r in read_csv(out / "report_lengths.csv")}
     assert lengths["pelvis->femur_r"]["determined"] == "follows pelvis" and lengths["thigh R"]["determined"] == "measured"
+    assert lengths["calcn_r->toes_r"]["determined"] == "measured, 97 % by the priors"
     assert [r["trustworthy"] for r in read_csv(out / "report_calibrations.csv")] == ["NO"]

@@ -18,7 +18,7 @@ from .cases import Case
 from .measure import joint_lengths, marker_locations, marker_rms
 from .paths import resolve
 
-__all__ = ["length_classes", "intervals", "subject_figures", "true_uniform_factor"]
+__all__ = ["length_classes", "intervals", "prior_pulls", "subject_figures", "true_uniform_factor"]
 
 
 def length_classes(case: Case, truth: dict, names) -> tuple[list, list]:
@@ -45,6 +45,16 @@ def intervals(calibration: dict) -> dict:
             out.pop(name, None)
         elif entry.get("ci95_m") or entry.get("ci95"):
             out[name] = tuple(entry.get("ci95_m") or entry.get("ci95"))
+    return out
+
+
+def prior_pulls(calibration: dict) -> dict:
+    """{length: (the priors' share of its posterior variance, 1.96 x the priors' part of its SD m)}
+    of the lengths osimcal measured: how far the priors alone can pull a length (`prior_share`)."""
+    out = {}
+    for name, entry in (calibration.get("lengths") or {}).items():
+        if entry.get("measured") and "prior_share" in entry:
+            out[name] = (entry["prior_share"], 1.96 * np.sqrt(entry["prior_share"]) * entry["sd_m"])
     return out
 
 
@@ -93,6 +103,8 @@ def subject_figures(case: Case, folder, truth: dict, osimcal_run: dict, opensim_
         "inside_interval": inside,
         "coverage": float(np.mean(list(inside.values()))),
         "unmeasured_with_interval": [n for n in unmeasured if n in given],
+        "prior_pulls": prior_pulls(calibration),
+        "warnings": calibration.get("warnings", []),
         "uniform_factor": calibration.get("uniform_factor"),
         "out_of_sample": calibration.get("out_of_sample"),
     })

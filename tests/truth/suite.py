@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from osimcal.calibration.calibrate import PRIOR_SET_SHARE
+
 from .cases import Case
 from .figures import subject_figures
 from .subject import make_subject
@@ -56,6 +58,8 @@ def format_rows(results: list) -> list[str]:
     for r in results:
         ours, theirs = r["osimcal"], r.get("opensim") or {}
         worst = max(abs(ours["length_errors_m"][n]) for n in r["measured"])
+        by_data = [abs(ours["length_errors_m"][n]) for n in r["measured"]
+                   if ours.get("prior_pulls", {}).get(n, (1.0,))[0] <= PRIOR_SET_SHARE]
         oos = ours.get("out_of_sample") or {}
         ratio = f"{oos['ratio']:.2f}" if oos.get("ratio") is not None else "-"
         start = f"{ours['uniform_factor']:.4f} / {r['true_uniform_factor']:.4f}" if ours.get("uniform_factor") else "-"
@@ -64,7 +68,7 @@ def format_rows(results: list) -> list[str]:
             f"{ours['coverage'] * 100:.0f} % ({sum(ours['inside_interval'].values())}/{len(r['measured'])}) | "
             f"{len(ours['unmeasured_with_interval'])}/{len(r['unmeasured'])} | "
             f"{_mm(ours['moved_median_m'])} / {_mm(theirs.get('moved_median_m'))} | "
-            f"{_mm(ours['walk_marker_rms_m'])} / {_mm(theirs.get('walk_marker_rms_m'))} | {_mm(worst)} | {start} | {ratio} | "
+            f"{_mm(ours['walk_marker_rms_m'])} / {_mm(theirs.get('walk_marker_rms_m'))} | {_mm(worst)} ({_mm(max(by_data, default=None))}) | {start} | {ratio} | "
             f"{ours['exit_code']} |")
     return rows
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from osimcal.calibration.calibrate import PRIOR_SET_SHARE
 from tests.truth.cases import CASES
 
 NAMES = list(CASES)
@@ -62,6 +63,30 @@ def test_noiseless_subject_recovered_to_half_a_mm(truth_runs, name):
     r = truth_runs(name, noise=False)
     errors = {n: abs(r["osimcal"]["length_errors_m"][n]) for n in r["measured"]}
     assert max(errors.values()) <= 0.0005, {n: round(e * 1e3, 2) for n, e in errors.items()}
+
+
+PULL_SLACK = 1e-4  # m: numerics of a noiseless fit (the noise SD is never taken below 0.1 mm)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_noiseless_errors_are_the_priors_pull(truth_runs, name):
+    """On a noiseless subject, what is left of each length's error is the priors' pull: within
+    1.96 x the priors' part of its SD (sqrt(prior share) x SD) plus PULL_SLACK. An error of the
+    model, the kinematics or the solver, which no prior explains, would show beyond it; so would
+    a prior share or SD that understates the priors' part. The feet, whose only markers are a
+    heel and a toe both free, are set by the priors (share over 1/2) and said to be."""
+    r = truth_runs(name, noise=False)
+    ours = r["osimcal"]
+    pulls = ours["prior_pulls"]
+    assert set(pulls) == set(r["measured"])
+    beyond = {n: (round(abs(ours["length_errors_m"][n]) * 1e3, 2), round(pulls[n][1] * 1e3, 2)) for n in r["measured"]
+              if abs(ours["length_errors_m"][n]) > pulls[n][1] + PULL_SLACK}
+    assert not beyond, beyond
+    if name in ("gait2392", "lai2017"):
+        feet = {"calcn_r->toes_r", "calcn_l->toes_l"}
+        assert {n for n, (share, _) in pulls.items() if share > PRIOR_SET_SHARE} == feet
+        said = [w for w in ours["warnings"] if w.startswith("lengths set mostly by the priors")]
+        assert len(said) == 1 and all(n in said[0] for n in feet), ours["warnings"]
 
 
 @pytest.mark.parametrize("name", NAMES)
