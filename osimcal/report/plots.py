@@ -10,8 +10,8 @@ import io
 
 import numpy as np
 
-__all__ = ["available", "error_time", "marker_bars", "convergence", "lengths_plot", "cross_heatmap", "trial_bars", "joint_angles",
-           "error_heatmap"]
+__all__ = ["available", "error_time", "marker_bars", "convergence", "lengths_plot", "cross_heatmap", "trial_bars", "JointAngles",
+           "ErrorHeatmaps"]
 
 _WIDTH = 9.0  # inches, at 100 dpi
 
@@ -254,50 +254,89 @@ def _joint_panels(model) -> list:
     return panels
 
 
-def joint_angles(model, times, q, title: str) -> bytes | None:
-    """Coordinates over time grouped by joint: a panel per joint (degrees; its translations in mm
-    in a panel of their own), on the trial's own time axis. q (N, n_coordinates) rad / m."""
-    panels = _joint_panels(model)
-    if not panels or len(times) == 0:
-        return None
-    cols = 4
-    rows = -(-len(panels) // cols)
-    fig, axes = _figure_grid(_WIDTH + 2, 0.7 + 1.45 * rows, rows, cols, sharex=True)
-    for ax in axes.flat[len(panels):]:
-        ax.set_visible(False)
-    for ax in axes.flat[max(0, len(panels) - cols):len(panels)]:
-        ax.xaxis.set_tick_params(labelbottom=True)  # the last panel of each column shows its times
-    for ax, (name, unit, indices) in zip(axes.flat, panels):
-        scale = (lambda v: np.degrees(v)) if unit == "deg" else (lambda v: 1000 * v)  # noqa: E731
-        for i in indices:
-            ax.plot(times, scale(q[:, i]), lw=1.0, label=model.coordinates[i].name)
-        ax.set_title(f"{name} ({unit})", fontsize=8, pad=2)
-        ax.tick_params(labelsize=6, pad=1)
-        ax.locator_params(nbins=4)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=5, loc="upper left", handlelength=1.2, borderpad=0.2, labelspacing=0.2, framealpha=0.6)
-    for ax in axes.flat[max(0, len(panels) - cols):len(panels)]:
-        ax.set_xlabel("time (s)", fontsize=7, labelpad=1)
-    fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.9 / fig.get_figheight(), top=1 - 0.45 / fig.get_figheight(),
-                        hspace=0.55, wspace=0.22)
-    return _png(fig, tight=False)
+class JointAngles:
+    """Joint-angle figures of one model, one per trial: coordinates over time grouped by joint, a
+    panel per joint (degrees; its translations in mm in a panel of their own), on the trial's own
+    time axis. The figure (panels, ticks, legends: most of its cost) is made at the first trial and
+    redrawn with each next trial's data."""
+
+    def __init__(self, model):
+        self.model = model
+        self._figure = None  # (fig, [(line, coordinate index, to unit)], axes, suptitle) once made
+
+    def png(self, times, q, title: str) -> bytes | None:
+        """The figure of one trial: times (N,) s, q (N, n_coordinates) rad / m; None when there is
+        nothing to draw."""
+        if len(times) == 0 or not _joint_panels(self.model):
+            return None
+        if self._figure is None:
+            self._figure = self._make(times, q)
+        fig, lines, axes, suptitle = self._figure
+        for line, i, to_unit in lines:
+            line.set_data(times, to_unit(q[:, i]))
+        for ax in axes:
+            ax.relim()
+            ax.autoscale_view()
+        suptitle.set_text(title)
+        return _png(fig, tight=False)
+
+    def _make(self, times, q):
+        panels = _joint_panels(self.model)
+        cols = 4
+        rows = -(-len(panels) // cols)
+        fig, grid = _figure_grid(_WIDTH + 2, 0.7 + 1.45 * rows, rows, cols, sharex=True)
+        for ax in grid.flat[len(panels):]:
+            ax.set_visible(False)
+        last_row = grid.flat[max(0, len(panels) - cols):len(panels)]
+        lines, axes = [], list(grid.flat[:len(panels)])
+        for ax, (name, unit, indices) in zip(axes, panels):
+            to_unit = np.degrees if unit == "deg" else (lambda v: 1000 * v)  # noqa: E731
+            for i in indices:
+                lines.append((ax.plot(times, to_unit(q[:, i]), lw=1.0, label=self.model.coordinates[i].name)[0], i, to_unit))
+            ax.set_title(f"{name} ({unit})", fontsize=8, pad=2, y=1.0)  # a fixed place: no title layout pass per draw
+            ax.tick_params(labelsize=6, pad=1)
+            ax.ticklabel_format(axis="y", useOffset=False)  # no offset text under the fixed title
+            ax.locator_params(nbins=4)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=5, loc="upper left", handlelength=1.2, borderpad=0.2, labelspacing=0.2, framealpha=0.6)
+        for ax in last_row:
+            ax.xaxis.set_tick_params(labelbottom=True)  # the last panel of each column shows its times
+            ax.set_xlabel("time (s)", fontsize=7, labelpad=1)
+        suptitle = fig.suptitle("", fontsize=10)
+        fig.subplots_adjust(left=0.04, right=0.99, bottom=0.9 / fig.get_figheight(), top=1 - 0.45 / fig.get_figheight(),
+                            hspace=0.55, wspace=0.22)
+        return fig, lines, axes, suptitle
 
 
-def error_heatmap(errors, title: str) -> bytes | None:
-    """Per-marker error over time as a heat map: a row per marker, time across (its own axis), mm
-    in colour; failed frames and missing markers blank."""
-    if errors is None or not errors.usable or not errors.marker_names:
-        return None
-    data = 1000 * np.where(errors.failed[:, None], np.nan, errors.errors).T  # (K, N) mm
-    fig, (ax,) = _figure(1.0 + 0.13 * len(errors.marker_names))
-    t = errors.times
-    step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    image = ax.imshow(data, aspect="auto", interpolation="nearest", cmap="magma", vmin=0,
-                      vmax=float(np.nanpercentile(data, 99)) if np.isfinite(data).any() else 1.0,
-                      extent=(t[0] - step / 2, t[-1] + step / 2, len(errors.marker_names) - 0.5, -0.5))
-    ax.set_yticks(range(len(errors.marker_names)), errors.marker_names, fontsize=6)
-    ax.set_xlabel("time (s)")
-    ax.set_title(title, fontsize=10)
-    fig.colorbar(image, ax=ax, label="marker error (mm)", pad=0.01)
-    return _png(fig)
+class ErrorHeatmaps:
+    """Per-marker error over time as a heat map, one per trial: a row per marker, time across (its
+    own axis), mm in colour; failed frames and missing markers blank. A trial with the markers of
+    the one before is drawn on that one's figure (its rows, ticks and colour bar made once)."""
+
+    def __init__(self):
+        self._figure = None  # (marker names, fig, ax, image) of the last figure made
+
+    def png(self, errors, title: str) -> bytes | None:
+        """The heat map of one trial's `TrialErrors`; None when it has no usable error."""
+        if errors is None or not errors.usable or not errors.marker_names:
+            return None
+        names = tuple(errors.marker_names)
+        data = 1000 * np.where(errors.failed[:, None], np.nan, errors.errors).T  # (K, N) mm
+        t = errors.times
+        step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        extent = (t[0] - step / 2, t[-1] + step / 2, len(names) - 0.5, -0.5)
+        top = float(np.nanpercentile(data, 99)) if np.isfinite(data).any() else 1.0
+        if self._figure is not None and self._figure[0] == names:
+            _, fig, ax, image = self._figure
+            image.set_data(data)
+            image.set_clim(0, top)
+            image.set_extent(extent)
+        else:
+            fig, (ax,) = _figure(1.0 + 0.13 * len(names))
+            image = ax.imshow(data, aspect="auto", interpolation="nearest", cmap="magma", vmin=0, vmax=top, extent=extent)
+            ax.set_yticks(range(len(names)), names, fontsize=6)
+            ax.set_xlabel("time (s)")
+            fig.colorbar(image, ax=ax, label="marker error (mm)", pad=0.01)
+            self._figure = (names, fig, ax, image)
+        ax.set_title(title, fontsize=10, y=1.0)
+        return _png(fig)

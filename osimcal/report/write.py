@@ -116,21 +116,23 @@ def _trial_figures(results, problems) -> tuple[dict, dict, dict]:
     'marche_ü' and 'marche_é' both slug to 'marche'); captions carry the real names."""
     angles, heat, captions, taken = {}, {}, {}, set()
     several = len(results.calibrations) > 1
+    heatmaps = plots.ErrorHeatmaps()
     for cal in results.calibrations:
         prefix = f"{_slug(cal.name)}_" if several else ""
         model = cal.calibrated_model(problems) if cal.motions else None
+        joint_angles = plots.JointAngles(model) if model is not None else None
         for trial, errors in cal.trials.items():
             title = f"{trial}" + (f" (calibration {cal.name})" if several else "")
-            if model is not None and trial in cal.motions:
+            if joint_angles is not None and trial in cal.motions:
                 try:
-                    png = plots.joint_angles(model, *cal.ik_motion(trial, problems), f"joint angles: {title}")
+                    png = joint_angles.png(*cal.ik_motion(trial, problems), f"joint angles: {title}")
                 except (OsimcalError, OSError, ValueError) as exc:
                     problems.append(f"calibration {cal.name}: no joint angles of {trial}: {exc}")
                     png = None
                 if png:
                     name = _unique(f"report_angles_{prefix}{_slug(trial)}.png", taken)
                     angles[name], captions[name] = png, f"joint angles: {title}"
-            png = plots.error_heatmap(errors, f"marker error over time: {title}")
+            png = heatmaps.png(errors, f"marker error over time: {title}")
             if png:
                 name = _unique(f"report_heatmap_{prefix}{_slug(trial)}.png", taken)
                 heat[name], captions[name] = png, f"marker error over time: {title}"
