@@ -18,7 +18,7 @@ from ..conftest import REPO
 
 pytest.importorskip("matplotlib")
 
-DPI = 100  # plots._png saves at 100 dpi
+DPI = plots._DPI
 
 
 def _pixels(png: bytes) -> np.ndarray:
@@ -80,3 +80,26 @@ def test_error_heatmaps_redrawn_for_a_trial_match_a_new_figure():
     for png, k in ((b, 12), (fewer, 5)):
         assert _pixels(png).shape[:2] == (round(DPI * (1.0 + 0.13 * k)), round(DPI * plots._WIDTH))
     assert heatmaps.png(None, "none") is None
+
+
+def test_every_figure_of_a_report_is_a_picture_of_its_size(gait_outdir, tmp_path):
+    """Each report_*.png of a gait2392 report decodes as a PNG at 100 dpi, as wide as its figure
+    (900 px; 1100 px for the lengths and joint angles), and is not blank."""
+    import shutil
+
+    from PIL import Image
+
+    from osimcal.report import write_report
+
+    out = tmp_path / "out"
+    shutil.copytree(gait_outdir, out)
+    write_report(out)
+    pictures = sorted(out.glob("report_*.png"))
+    assert len(pictures) >= 5 + 2 * 3, [p.name for p in pictures]  # plots, then angles and heat map of each trial
+    for path in pictures:
+        with Image.open(path) as image:
+            assert image.format == "PNG" and image.info["dpi"] == pytest.approx((DPI, DPI), abs=0.1), path.name
+            wide = path.name.startswith(("report_lengths", "report_angles_"))
+            assert image.width == round(DPI * (plots._WIDTH + 2 if wide else plots._WIDTH)) and image.height > 2 * DPI, path.name
+        pixels = _pixels(path.read_bytes())
+        assert float(pixels[..., :3].std()) > 0.05, f"{path.name} is blank"
