@@ -650,6 +650,8 @@ def _cmd_scale(args) -> int:
         raise OsimcalError("scale needs MODEL --height H -o SCALED.osim, or --setup Setup_Scale.xml")
     check_new_files([args.output], overwrite=args.overwrite, inputs=[args.model, args.markers])
     check_height(args.height)
+    if args.model_height is not None:
+        check_height(args.model_height, "model height")
     check_mass(args.mass)
     model = load_model(args.model, markers=args.markers)
     measured, what = (args.model_height, "") if args.model_height is not None else \

@@ -210,12 +210,15 @@ def uniform_scale(model, height: float, mass=None, *, model_height_m: float | No
     """`model` scaled by one factor, subject height / model height (both in m), on every body.
 
     mass : subject mass in kg (every body mass and inertia x mass / total), or None.
-    model_height_m : the model's height if known (otherwise measured, see `model_height`).
+    model_height_m : the model's height if known, checked as a height in m (otherwise measured, see
+        `model_height`).
     Returns the new Model (OpenSim's rules, `osimcal.scaling.rules.scale_model`).
     """
     h = check_height(height)
     check_mass(mass)
-    ref = model_height(model, search_paths=search_paths, subject_height=h) if model_height_m is None else model_height_m
-    ref = positive(ref, f"model '{model.name}' height", "m")
+    if model_height_m is None:
+        ref = positive(model_height(model, search_paths=search_paths, subject_height=h), f"model '{model.name}' height", "m")
+    else:
+        ref = check_height(model_height_m, "model height")
     factor = h / ref
     return scale_model(model, {b.name: factor for b in model.bodies}, mass=mass)

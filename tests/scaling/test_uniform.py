@@ -190,3 +190,18 @@ def test_a_body_measured_to_its_shoulders_stands():
 @pytest.mark.parametrize("name", ["wholebody.osim", "wholebody_sc.osim"])
 def test_shipped_whole_body_models_stand(name):
     assert model_height(load_model(REPO / "models" / "osim" / name)) == pytest.approx(1.8006, abs=1e-3)
+
+
+def test_a_model_height_in_cm_is_refused_by_scale_and_the_api(tmp_path, capsys):
+    """--model-height 170 (cm) is refused by `scale` as by `calibrate` (one check, check_height), not
+    taken as a 170 m model that scales by 0.01; the Python API refuses it too."""
+    from osimcal.cli import main
+    from tests.conftest import REPO
+    wholebody = REPO / "models" / "osim" / "wholebody.osim"
+    out = tmp_path / "s.osim"
+    assert main(["scale", str(wholebody), "--height", "1.7", "--model-height", "170", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "model height 170 m is not plausible" in err and "looks like cm" in err
+    assert not out.exists()
+    with pytest.raises(ConfigError, match=r"model height 170 m is not plausible.*looks like cm"):
+        uniform_scale(load_model(wholebody), 1.7, model_height_m=170.0)
