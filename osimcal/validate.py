@@ -337,11 +337,12 @@ def check_options(options, rules: dict = CALIBRATION_OPTION_RULES) -> None:
 
 def _check_class_sigma(table) -> None:
     """ConfigError for a marker-class prior SD (`CalibrationOptions.class_sigma`) of an unknown
-    class or that is not a positive finite number of metres."""
+    class or that is not a plausible SD in metres (`osimcal.calibration.priors.check_sigma`)."""
     if not table:
         return
-    from .calibration.priors import CLASSES  # noqa: PLC0415  (calibration imports this module)
+    from .calibration.priors import CLASSES, check_sigma  # noqa: PLC0415  (calibration imports this module)
 
     for cls, sigma in table.items():
-        if cls not in CLASSES or not (isinstance(sigma, (int, float)) and sigma == sigma and 0 < sigma < float("inf")):
+        if cls not in CLASSES:
             raise ConfigError(f"option class_sigma: '{cls}={sigma}': classes are {', '.join(CLASSES)}, each SD a positive number of metres")
+        check_sigma(sigma, f"option class_sigma: '{cls}={sigma}'", f"class {cls}")

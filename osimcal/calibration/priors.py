@@ -39,12 +39,17 @@ from ..errors import ConfigError
 from ..model.types import GROUND
 
 __all__ = ["MarkerPrior", "CLASSES", "CLASS_SIGMA", "NAME_RULES", "classify_name", "marker_priors", "read_prior_sidecar",
-           "check_prior_entry", "sidecar_path"]
+           "check_prior_entry", "check_sigma", "sidecar_path"]
 
 CLASSES = ("landmark", "tracking", "unclassified")
 
 CLASS_SIGMA = {"landmark": 0.005, "tracking": 0.030, "unclassified": 0.015}
 """Default prior SD (m) per free axis, by class (see module docstring for the sources)."""
+
+MAX_SIGMA = 0.2
+"""Largest prior SD (m) a user may give. The widest default is 30 mm (tracking markers) and the
+offsets are held in a box of `CalibrationOptions.max_displacement` (100 mm) per axis: an SD of twice
+that box holds nothing, so a larger value is a millimetre figure given as metres (5 for 5 mm)."""
 
 BROAD_LANDMARK_SIGMA = 0.010
 """Prior SD (m) of broad or deep landmarks (trochanter, thoracic spine, midfoot)."""
@@ -190,12 +195,21 @@ def check_prior_entry(name, spec, where: str, marker_names) -> dict:
     if "class" in spec and spec["class"] not in CLASSES:
         raise ConfigError(f"{where}: entry '{name}': unknown class '{spec['class']}' (one of {', '.join(CLASSES)})")
     if "sigma_m" in spec:
-        sigma = spec["sigma_m"]
-        ok = isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and math.isfinite(sigma) and sigma > 0
-        if not ok:
-            raise ConfigError(f"{where}: entry '{name}': sigma must be a positive number of metres, got {sigma!r}")
-        spec = dict(spec, sigma_m=float(sigma))
+        spec = dict(spec, sigma_m=check_sigma(spec["sigma_m"], f"{where}: entry '{name}'", name))
     return spec
+
+
+def check_sigma(sigma, where: str, name: str) -> float:
+    """A prior SD (m) as a float: positive, finite and at most `MAX_SIGMA`; ConfigError starting with
+    `where` and naming the marker (or class) `name` otherwise."""
+    ok = isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and math.isfinite(sigma) and sigma > 0
+    if not ok:
+        raise ConfigError(f"{where}: sigma must be a positive number of metres, got {sigma!r}")
+    if sigma > MAX_SIGMA:
+        example = f"{sigma / 1000:g} for {sigma:g} mm" if sigma >= 1 else "0.005 for 5 mm"
+        raise ConfigError(f"{where}: sigma {sigma:g} m for {name} is not plausible for a marker offset (at most "
+                          f"{MAX_SIGMA:g} m): give metres ({example})")
+    return float(sigma)
 
 
 def sidecar_path(model_file) -> Path:

@@ -86,6 +86,7 @@ def test_overrides_apply_in_order_and_say_where_from():
     ({"RKNE": {"sigma_m": float("nan")}}, "entry 'RKNE': sigma must be a positive number"),
     ({"RKNE": -0.01}, "entry 'RKNE': sigma must be a positive number"),
     ({"RKNE": "bone"}, "entry 'RKNE': unknown class 'bone'"),
+    ({"RKNE": {"class": "landmark", "sigma_m": 5}}, r"entry 'RKNE': sigma 5 m for RKNE is not plausible .*give metres \(0.005 for 5 mm\)"),
 ])
 def test_bad_sidecar_names_file_and_entry_and_writes_nothing(tmp_path, entry, message, capsys):
     model = tmp_path / "wb.osim"
@@ -102,7 +103,9 @@ def test_bad_sidecar_names_file_and_entry_and_writes_nothing(tmp_path, entry, me
 
 
 @pytest.mark.parametrize("option, message", [("RKNE=bone", "unknown class 'bone'"), ("RKNE=landmark:-1", "sigma must be a positive"),
-                                             ("NOPE=tracking", "entry 'NOPE'"), ("RKNE", "expected MARKER=CLASS")])
+                                             ("NOPE=tracking", "entry 'NOPE'"), ("RKNE", "expected MARKER=CLASS"),
+                                             ("RKNE=landmark:5", "sigma 5 m for RKNE is not plausible for a marker offset"),
+                                             ("RKNE=0.25", "sigma 0.25 m for RKNE"), ("RKNE=50", "give metres (0.05 for 50 mm)")])
 def test_bad_command_line_prior_is_an_error(tmp_path, option, message, capsys):
     trial = sorted((MODELS / "sample").glob("throw*.c3d"))[0]
     out = tmp_path / "out"
@@ -120,7 +123,8 @@ def test_command_line_prior_reads_any_spelling_of_a_number(option, spec):
     assert _parse_marker_prior(option) == ("RKNE", spec)
 
 
-@pytest.mark.parametrize("table", [{"bone": 0.01}, {"landmark": -0.005}, {"tracking": float("nan")}, {"landmark": "5mm"}])
+@pytest.mark.parametrize("table", [{"bone": 0.01}, {"landmark": -0.005}, {"tracking": float("nan")}, {"landmark": "5mm"},
+                                   {"landmark": 5}])
 def test_a_bad_class_sigma_is_refused_before_anything_runs(table):
     from osimcal.calibration import CalibrationOptions
     from osimcal.validate import check_options
@@ -128,3 +132,23 @@ def test_a_bad_class_sigma_is_refused_before_anything_runs(table):
     with pytest.raises(ConfigError, match="class_sigma"):
         check_options(CalibrationOptions(class_sigma=table))
     check_options(CalibrationOptions(class_sigma={"landmark": 0.004, "tracking": 0.02}))
+
+
+def test_a_setup_prior_sd_in_mm_is_refused_naming_the_setup_and_marker(tmp_path, capsys):
+    """A MarkerPriorSet sigma of 5 (5 m; meant as 5 mm) is refused as the command line's and the
+    sidecar's are (one check, priors.check_sigma), naming the setup and the marker; a sigma of
+    0.2 m (the bound) is taken."""
+    from osimcal.calibration import write_setup
+    from osimcal.cli import _calibration_setup, build_parser
+
+    trial = sorted((MODELS / "sample").glob("throw*.c3d"))[0]
+    argv = ["calibrate", str(MODELS / "osim" / "wholebody.osim"), str(trial), "-o", str(tmp_path / "out"),
+            "--marker-prior", "RKNE=landmark:5"]
+    setup, _ = _calibration_setup(build_parser(argv).parse_args(argv))
+    path = write_setup(setup, tmp_path / "setup.xml")
+    assert main(["-q", "calibrate", "--setup", str(path), "--rotate", "zup"]) == 2
+    err = capsys.readouterr().err
+    assert "setup.xml: MarkerPriorSet: entry 'RKNE': sigma 5 m for RKNE" in err and "give metres (0.005 for 5 mm)" in err
+    assert not (tmp_path / "out").exists()
+    from osimcal.calibration.priors import check_prior_entry
+    assert check_prior_entry("RKNE", 0.2, "x", {"RKNE"}) == {"sigma_m": 0.2}
