@@ -599,20 +599,23 @@ def _bound_notes(run, theta) -> list[str]:
     return out
 
 
-PRIOR_SET_SHARE = 0.5
-"""A measured length whose posterior variance is more than this share the priors' is reported as
-set mostly by the priors (`osimcal.calibration.intervals.prior_share`)."""
+PRIOR_SET_SHARE = 0.9
+"""A measured length whose posterior variance is more than this share the priors' is one the data
+hardly measure (`osimcal.calibration.intervals.prior_share`; along one direction the share is
+P / (H + P): 0.9 when the data hold a ninth of the priors' information, 0.5 when as much). On
+real trials most lengths lie at 0.3-0.85, landmark-based scaling as it is (gait2392: thigh 0.55,
+pelvis 0.79); a foot with only a heel and a toe marker, both free, at 0.96-0.99."""
 
 
 def _prior_set_notes(lengths: dict) -> list[str]:
-    """A warning naming the measured lengths that the priors set more than the data do."""
+    """A warning naming the measured lengths that the data hardly measure."""
     items = [f"{name} ({100 * s['prior_share']:.0f} %)" for name, s in lengths.items() if s["prior_share"] > PRIOR_SET_SHARE]
     if not items:
         return []
-    return ["lengths set mostly by the priors, not by the data (the priors' share of their variance): " + ", ".join(items)
-            + ". The markers leave these open: each value follows where the marker priors expect the segment's markers, so a "
-            "marker placed off its usual site biases it (its interval allows for this); more markers on the segment would "
-            "measure it"]
+    return [f"lengths the data hardly measure (the priors' share of their variance over {100 * PRIOR_SET_SHARE:.0f} %): "
+            + ", ".join(items) + ". The markers leave these open: each value follows where the marker priors expect the "
+            "segment's markers, so a marker placed off its usual site biases it (its interval allows for this); more markers "
+            "on the segment would measure it"]
 
 
 def _calibration_frames_error(run, ik, chosen) -> float:

@@ -150,13 +150,14 @@ def gather_lengths(results, problems: list) -> LengthRows:
 
 
 def _status(entry: dict) -> str:
-    """What a calibration's lengths table says of one length: measured (mostly by the priors, when
-    they set it more than the data), or the segment it follows."""
+    """What a calibration's lengths table says of one length: measured (with the priors' share of
+    its variance), hardly measured (the priors set it), or the segment it follows."""
     if not entry.get("measured", True):
         return f"follows {entry.get('follows', 'its parent')}"
-    if entry.get("measured_by") == "the priors":
-        return f"measured, {100 * entry['prior_share']:.0f} % by the priors"
-    return "measured"
+    if "prior_share" not in entry:
+        return "measured"
+    share = f"priors' share {100 * entry['prior_share']:.0f} %"
+    return f"hardly measured: {share}" if entry.get("measured_by") == "the priors" else f"measured ({share})"
 
 
 def reference_lengths(references: dict) -> dict:

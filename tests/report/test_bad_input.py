@@ -200,5 +200,5 @@ def test_health_verdict_priors_and_undetermined_lengths_are_shown(gait_outdir, t
     assert offsets[marker]["source"] == "name rule" and offsets[marker]["free_axes"] == "xz"
     lengths = {r["length"]: r for r in read_csv(out / "report_lengths.csv")}
     assert lengths["pelvis->femur_r"]["determined"] == "follows pelvis" and lengths["thigh R"]["determined"] == "measured"
-    assert lengths["calcn_r->toes_r"]["determined"] == "measured, 97 % by the priors"
+    assert lengths["calcn_r->toes_r"]["determined"] == "hardly measured: priors' share 97 %"
     assert [r["trustworthy"] for r in read_csv(out / "report_calibrations.csv")] == ["NO"]

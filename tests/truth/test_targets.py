@@ -74,7 +74,8 @@ def test_noiseless_errors_are_the_priors_pull(truth_runs, name):
     1.96 x the priors' part of its SD (sqrt(prior share) x SD) plus PULL_SLACK. An error of the
     model, the kinematics or the solver, which no prior explains, would show beyond it; so would
     a prior share or SD that understates the priors' part. The feet, whose only markers are a
-    heel and a toe both free, are set by the priors (share over 1/2) and said to be."""
+    heel and a toe both free, are the lengths the data hardly measure (prior share over
+    `PRIOR_SET_SHARE`), and said to be."""
     r = truth_runs(name, noise=False)
     ours = r["osimcal"]
     pulls = ours["prior_pulls"]
@@ -85,7 +86,7 @@ def test_noiseless_errors_are_the_priors_pull(truth_runs, name):
     if name in ("gait2392", "lai2017"):
         feet = {"calcn_r->toes_r", "calcn_l->toes_l"}
         assert {n for n, (share, _) in pulls.items() if share > PRIOR_SET_SHARE} == feet
-        said = [w for w in ours["warnings"] if w.startswith("lengths set mostly by the priors")]
+        said = [w for w in ours["warnings"] if w.startswith("lengths the data hardly measure")]
         assert len(said) == 1 and all(n in said[0] for n in feet), ours["warnings"]
 
 
