@@ -14,13 +14,16 @@ alone (no mesh found, no markers) are no height: joint centres miss the feet and
 The extent is a height only if the model is a standing body (`standing_problem`): it lies within
 `STATURE_RANGE_M` and the model's root body (the one joined to the ground that carries the most
 bodies: the pelvis) has legs below it and a trunk and head above it, its origin between
-`ROOT_BAND` of the extent above the lowest point (`TWO_LEGS_TOP` with two legs). An arm, a leg or a shoulder model is refused
+`ROOT_BAND` of the extent above the lowest point, and its highest point is on the head (a mesh,
+or a marker `HEAD_MARKER` names: an extent that ends at C7 misses the head). An arm, a leg or a
+shoulder model, or one measured to its shoulders, is refused
 (`ConfigError`: arm26 measures 0.57 m from its markers, a factor 3.14 for 1.80 m); give the stature
 of the person it was built from (``model_height_m=`` / ``--model-height``), which is never checked.
 """
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -31,8 +34,8 @@ from ..model.types import GROUND
 from ..validate import check_height, check_mass
 from .rules import positive, scale_model
 
-__all__ = ["model_height", "measure_height", "height_measure", "standing_problem", "uniform_scale", "check_height",
-           "STATURE_RANGE_M", "ROOT_BAND", "TWO_LEGS_TOP"]
+__all__ = ["model_height", "measure_height", "height_measure", "default_pose_extent", "standing_problem", "uniform_scale",
+           "check_height", "STATURE_RANGE_M", "ROOT_BAND", "HEAD_MARKER"]
 
 STATURE_RANGE_M = (0.9, 2.2)
 """A standing body's height (m) measured on a generic model: from a toddler (WHO Child Growth
@@ -46,16 +49,14 @@ Biomechanics and Motor Control of Human Movement, 4th ed., fig. 4.1), so the leg
 the height below the pelvis and the trunk and head the rest above it. The 17 whole-body models in
 ../shared/data and models/ put it at 0.51-0.66; legs-only models at 0.86-0.92 (no trunk or head
 above), arm and shoulder models at 0.73-1.0 or 0.04-0.38 (no legs below)."""
-TWO_LEGS_TOP = 0.80
-"""The highest root fraction of a model with two legs (two of the root body's child chains reach
-within `FLOOR_SHARE` of the lowest point): its highest points may be its shoulders rather than
-its head, when only markers measure it (no head marker, no mesh found: OpenCap's Lai and
-Rajagopal marker sets), and the shoulder stands at 0.818 of the stature (Drillis & Contini): the
-hip at 0.530 / 0.818 = 0.65 of such an extent, 0.70 on the generic LaiArnold2017 model, more on a
-long-legged subject. Two legs without a trunk (legs-only models) put it at 0.86-0.92; an arm
-hangs as one chain, so arm26 with its meshes (0.73) keeps `ROOT_BAND`."""
-FLOOR_SHARE = 0.10
-"""Fraction of the extent above the lowest point within which a chain reaches the floor."""
+
+
+HEAD_MARKER = re.compile(r"head|hd|vertex|skull|crown|glab|nose|eye|ear|tragus", re.IGNORECASE)
+"""A marker named as one on the head (Top.Head, Head, RFHD/LFHD/RBHD/LBHD, Vertex, ...): without a
+mesh above it, the extent of a standing body ends at the head only at such a marker. One that
+ends at C7 or the shoulders misses the head and neck, some 15 % of the stature (the shoulder
+stands at 0.818 of it, Drillis & Contini): OpenCap's LaiArnold2017 markers span 1.645 m, its
+meshes 1.898 m."""
 
 
 def _up(model) -> np.ndarray:
@@ -117,25 +118,31 @@ def height_measure(model, *, search_paths=(), meshes: bool = True, subject_heigh
     """(height m, what it was measured from, meshes used, mesh files not found), without warnings;
     raises `ConfigError` when the model is not a standing body (`standing_problem`; the message
     names the factor `subject_height` / height when the subject height is given)."""
-    heights, bodies, root_up, used, missing = _heights_up(model, search_paths, meshes)
+    heights, top, root_up, used, missing = _heights_up(model, search_paths, meshes)
     what = f"{used} body meshes, {len(model.markers)} markers and {len(model.bodies)} body origins"
-    problem = standing_problem(model, heights, root_up, bodies) if used or model.markers else ""  # origins alone: see measure_height
+    problem = standing_problem(model, heights, root_up) or _headless(model, heights, top) if used or model.markers else ""
     if problem:
         raise ConfigError(_not_standing(model, problem, float(heights.max() - heights.min()), what, missing, subject_height))
     return float(heights.max() - heights.min()), what, used, missing
 
 
-def standing_problem(model, heights: np.ndarray, root_up: float, bodies: np.ndarray | None = None) -> str:
+def default_pose_extent(model, *, search_paths=(), meshes: bool = True) -> float:
+    """The extent (m) along -gravity of the body origins, markers and meshes found in the default
+    pose, not checked to be a stature (`height_measure` checks it)."""
+    heights = _heights_up(model, search_paths, meshes)[0]
+    return float(heights.max() - heights.min())
+
+
+def standing_problem(model, heights: np.ndarray, root_up: float) -> str:
     """Why points at `heights` (m along up) with the root body's origin at `root_up` are not a
     standing body ('' if they are): an extent outside `STATURE_RANGE_M`, or a root outside
-    `ROOT_BAND` of it (up to `TWO_LEGS_TOP` with two legs: `bodies` (same shape) the body index
-    of each point)."""
+    `ROOT_BAND` of it."""
     lo, hi = float(np.min(heights)), float(np.max(heights))
     s_lo, s_hi = STATURE_RANGE_M
     if not s_lo <= hi - lo <= s_hi:
         return f"{hi - lo:.3f} m outside the {s_lo:g}-{s_hi:g} m of a standing person"
     where = (root_up - lo) / (hi - lo)
-    b_lo, b_hi = ROOT_BAND[0], TWO_LEGS_TOP if bodies is not None and _legs(model, heights, bodies) >= 2 else ROOT_BAND[1]
+    b_lo, b_hi = ROOT_BAND
     if not b_lo <= where <= b_hi:
         root = model.bodies[_root(model)].name
         lacks = "too little below it for legs" if where < b_lo else "too little above it for a trunk and head"
@@ -144,17 +151,14 @@ def standing_problem(model, heights: np.ndarray, root_up: float, bodies: np.ndar
     return ""
 
 
-def _legs(model, heights: np.ndarray, bodies: np.ndarray) -> int:
-    """How many of the root body's child chains hold a point within `FLOOR_SHARE` of the extent
-    above the lowest point (the legs of a standing body)."""
-    root = _root(model)
-    chain = np.full(len(model.bodies), -1)  # the root's child each body descends from
-    for i, body in enumerate(model.bodies):  # topological order: parents first
-        chain[i] = i if body.parent == root else chain[body.parent] if body.parent != GROUND else -1
-    lo, hi = float(np.min(heights)), float(np.max(heights))
-    low = heights <= lo + FLOOR_SHARE * (hi - lo)
-    on_chain = (bodies >= 0) & low
-    return len(set(chain[bodies[on_chain]].tolist()) - {-1})
+def _headless(model, heights: np.ndarray, top: str | None) -> str:
+    """Why the extent of a standing body misses its head ('' if it does not): its highest point is
+    a marker not named as a head marker (`HEAD_MARKER`; `top` the highest point's marker name, None
+    when a mesh vertex or body origin)."""
+    if top is None or HEAD_MARKER.search(top):
+        return ""
+    return (f"its highest point the marker '{top}' ({float(np.max(heights) - np.min(heights)):.3f} m above the lowest), "
+            "not a head marker, and no mesh above it: the extent misses the head")
 
 
 def _not_standing(model, problem: str, extent: float, what: str, missing: list, subject_height) -> str:
@@ -178,18 +182,20 @@ def _root(model) -> int:
     return max(roots, key=lambda i: carried[i]) if roots else 0
 
 
-def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, np.ndarray, float, int, list]:
+def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, str | None, float, int, list]:
     """(heights m along up of the body origins, markers and mesh vertices in the default pose,
-    the body index of each (-1: ground), that of the root body's origin, meshes used, mesh files
-    not found)."""
+    the name of the marker that is the highest point (None: a mesh vertex or body origin is), the
+    root body's origin's height, meshes used, mesh files not found)."""
     from ..mesh.lookup import find_mesh, load_mesh
 
     state = kinematic_state(model, model.default_q[None])
     up = _up(model)
-    heights, bodies = [state.p[0, :-1] @ up], [np.arange(len(model.bodies))]
+    heights = [state.p[0, :-1] @ up]
+    top_marker, marker_top = None, -np.inf
     if model.markers:
-        heights.append(model.marker_positions(model.default_q[None])[0] @ up)
-        bodies.append(np.array([m.body for m in model.markers]))
+        markers = model.marker_positions(model.default_q[None])[0] @ up
+        heights.append(markers)
+        top_marker, marker_top = model.markers[int(np.argmax(markers))].name, float(markers.max())
     used, missing = 0, []
     if meshes:
         for b, body in enumerate(model.bodies):
@@ -201,9 +207,10 @@ def _heights_up(model, search_paths, meshes: bool) -> tuple[np.ndarray, np.ndarr
                 local = np.asarray(load_mesh(path).vertices, dtype=float) * mesh.scale_factors
                 in_body = local @ mesh.X_B_F[:3, :3].T + mesh.X_B_F[:3, 3]
                 heights.append((in_body @ state.R[0, b].T + state.p[0, b]) @ up)
-                bodies.append(np.full(len(local), b))
                 used += 1
-    return np.concatenate(heights), np.concatenate(bodies), float(state.p[0, _root(model)] @ up), used, missing
+    heights = np.concatenate(heights)
+    top = top_marker if marker_top >= heights.max() else None
+    return heights, top, float(state.p[0, _root(model)] @ up), used, missing
 
 
 def uniform_scale(model, height: float, mass=None, *, model_height_m: float | None = None, search_paths=()):

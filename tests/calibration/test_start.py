@@ -98,12 +98,13 @@ def lai_case(tmp_path_factory):
 def test_laiuhlrich_starts_from_the_first_frames_and_ends_better(lai_case):
     model_file, markers, walk = lai_case
     model = load_model(model_file, markers=markers)
-    factor, info, notes = starting_factor(model, {"walk": read_markers(walk)}, None, None, 1.70 * 0.93)
+    # the model stands 1.70 m (its markers end at C7, below the head: no height of their own)
+    factor, info, notes = starting_factor(model, {"walk": read_markers(walk)}, None, None, 1.70 * 0.93, model_height=1.70)
     assert factor == pytest.approx(0.93, rel=0.05) and info["trial"] == "walk" and info["frames"] == 10
     quick = CalibrationOptions(frames=15, max_iterations=3, polish_frames=20, holdout=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OsimcalWarning)
-        result = calibrate(model, [walk], height=1.70 * 0.93, options=quick)
+        result = calibrate(model, [walk], height=1.70 * 0.93, model_height=1.70, options=quick)
     assert result.uniform_factor == pytest.approx(factor) and result.start["factor"] == pytest.approx(factor)
     # the loop's frames: the calibrated geometry fits them better than the uniformly scaled start
     ik = result.ik["walk"]

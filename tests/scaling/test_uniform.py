@@ -113,7 +113,6 @@ WHOLE_BODIES = [("gait2392", "gait2392_simbody.osim"), ("gait2392", "OutputRefer
                 ("corpus", "opensim-core", "walk3d", "subject_walk_scaled.osim"),
                 ("corpus", "opensim-core", "gait2392_walks", "subject01_gait2392_scaled.osim"),
                 ("corpus", "opensim-core", "tracking10dof", "subject01.osim"),
-                ("corpus", "opensim-core", "ik", "constraintTest_ikOnly.osim"),
                 ("corpus", "opensim-models", "gait10dof18musc_pipeline", "subject01.osim"),
                 ("corpus", "opencap", "LaiUhlrich2022.osim"), ("corpus", "pose2sim", "Model_Pose2Sim_simple.osim")]
 
@@ -158,33 +157,41 @@ def test_whole_body_models_stand(shared, parts):
         assert 1.3 < model_height(model, search_paths=[shared("Geometry")]) < 1.95
 
 
-def test_a_body_measured_to_its_shoulders_stands():
-    """OpenCap's LaiArnold2017 model, measured from its markers alone (no head marker, no mesh
-    found), tops out at the shoulders: its pelvis sits at 70 % of that extent, and on a subject
-    with longer legs and a shorter trunk above it, past the 35-70 % a head-high extent allows. With
-    two legs reaching the floor it is still a standing body; arm26 with its meshes (one chain
-    hanging from its root, 73 %) still is not (test above)."""
-    from osimcal.kinematics.forward import kinematic_state
-    from osimcal.scaling.uniform import TWO_LEGS_TOP, height_measure
+def test_a_body_measured_to_its_shoulders_has_no_height(tmp_path, capsys):
+    """OpenCap's LaiArnold2017 model has no head marker: without its meshes its extent ends at
+    C7_study, 1.645 m against the 1.898 m its meshes give (a factor 13 % too large, once written
+    with exit 0). That is bad input naming the marker, with --geometry and --model-height as the
+    ways out; with the meshes found it stands. So with constraintTest's markers (its top one
+    R.Shoulder)."""
+    from osimcal.cli import main
 
     path = shared_path("corpus", "opencap", "LaiArnoldModified2017_contacts.osim")
-    if not path.exists():
+    geometry = shared_path("Geometry")
+    if not path.exists() or not geometry.is_dir():
         pytest.skip(f"needs ../shared: {path}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = load_model(path)
-        legs = ("femur", "patella", "tibia", "talus", "calcn", "toes")
-        subject = scale_model(model, {b.name: 1.08 if b.name.startswith(legs) else 0.92 for b in model.bodies})
-        for m, extent in ((model, 1.645), (subject, None)):
-            height, what, used, _ = height_measure(m, meshes=False)
-            assert used == 0 and "43 markers" in what
-            if extent is not None:
-                assert height == pytest.approx(extent, abs=1e-3)
-        bodies = {b.name: i for i, b in enumerate(subject.bodies)}
-        state = kinematic_state(subject, subject.default_q[None])
-        up = state.p[0, bodies["pelvis"], 1]
-        lowest = subject.marker_positions(subject.default_q[None])[0][:, 1].min()
-        assert 0.70 < (up - lowest) / height < TWO_LEGS_TOP  # past the head-high band, not a legs-only model
+        with pytest.raises(ConfigError, match=r"highest point the marker 'C7_study' \(1\.645 m.*not a head marker.*--model-height"):
+            model_height(model)
+        assert model_height(model, search_paths=[geometry]) == pytest.approx(1.898, abs=2e-3)
+        constraint = load_model(shared_path("corpus", "opensim-core", "ik", "constraintTest_ikOnly.osim"))
+        with pytest.raises(ConfigError, match=r"highest point the marker 'R\.Shoulder' \(1\.461 m"):
+            model_height(constraint, search_paths=[geometry])  # 155 of its meshes not there either
+    out = tmp_path / "s.osim"
+    assert main(["scale", str(path), "--height", "1.70", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "C7_study" in err and "--geometry DIR" in err and "factor would be 1.034" in err and not out.exists()
+    assert main(["scale", str(path), "--height", "1.70", "--geometry", str(geometry), "-o", str(out)]) == 0
+    assert "factor 0.8955" in capsys.readouterr().out
+
+
+def test_a_head_marker_ends_the_extent():
+    """The top marker's name decides whether an extent without a mesh above it reaches the head."""
+    from osimcal.scaling.uniform import HEAD_MARKER
+
+    assert all(HEAD_MARKER.search(n) for n in ("Top.Head", "Head", "RFHD", "LBHD", "Vertex", "head_top"))
+    assert not any(HEAD_MARKER.search(n) for n in ("C7_study", "R.Shoulder", "r_acromion", "CLAV", "STRN", "T10"))
 
 
 @pytest.mark.parametrize("name", ["wholebody.osim", "wholebody_sc.osim"])

@@ -210,18 +210,21 @@ def _in_ground(local, rotations, bodies) -> np.ndarray:
 def subject_height(case: Case, truth_model) -> float:
     """The subject's standing height (m), as a stadiometer would give it: the default-pose extent
     of the true model's scaled meshes (and markers), measured by `osimcal.scaling.uniform.model_height`
-    with the case's mesh folder (markers and body origins alone when the case has none). It is an
-    input of the calibration (its uniform start), not a figure the suite scores."""
+    with the case's mesh folder. A case without meshes takes the extent of its markers and body
+    origins, unchecked (`default_pose_extent`: LaiArnold2017's end at C7, below the head), and the
+    calibration is given the generic model's, measured alike (`tools.model_height_args`), so the
+    height factor is the true one. It is an input of the calibration (its uniform start and the
+    anthropometric prior), not a figure the suite scores."""
     import warnings  # noqa: PLC0415
 
     from osimcal.model import load_model  # noqa: PLC0415
-    from osimcal.scaling.uniform import model_height  # noqa: PLC0415
+    from osimcal.scaling.uniform import default_pose_extent, model_height  # noqa: PLC0415
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = load_model(truth_model)
         if case.geometry is None:
-            return model_height(model, meshes=False)
+            return default_pose_extent(model, meshes=False)
         return model_height(model, search_paths=[resolve(case.geometry)])
 
 

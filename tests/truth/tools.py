@@ -122,6 +122,23 @@ def run_opensim(case: Case, folder, truth: dict) -> dict:
     return {"model": out / "scaled.osim", "motion": out / "walk_ik.mot", "seconds": time.perf_counter() - start}
 
 
+def model_height_args(case: Case) -> list[str]:
+    """`--model-height H` for a case without meshes: the generic model's extent measured as
+    `subject.subject_height` measures the subject's (none for a case with meshes: the calibration
+    measures the generic model itself)."""
+    import warnings  # noqa: PLC0415
+
+    from osimcal.model import load_model  # noqa: PLC0415
+    from osimcal.scaling.uniform import default_pose_extent  # noqa: PLC0415
+
+    if case.geometry is not None:
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        generic = load_model(resolve(case.model), markers=resolve(case.marker_set) if case.marker_set else None)
+    return ["--model-height", f"{default_pose_extent(generic, meshes=False):.6f}"]
+
+
 def run_osimcal(case: Case, folder, truth: dict, *, bootstrap: int = OSIMCAL_BOOTSTRAP, extra=()) -> dict:
     """`osimcal calibrate GENERIC walk.trc --static static.trc ... --bootstrap B -o osimcal/`;
     the exit code, the calibrated model, the walk's IK, calibration.json and seconds."""
@@ -133,6 +150,7 @@ def run_osimcal(case: Case, folder, truth: dict, *, bootstrap: int = OSIMCAL_BOO
             "--height", f"{truth['height_m']:.6f}", "--mass", f"{case.mass}", "--bootstrap", str(bootstrap), "-o", str(out)]
     if case.marker_set:
         args += ["--markers", str(resolve(case.marker_set))]
+    args += model_height_args(case)
     if out.is_dir() and any(out.iterdir()):  # a kept subject run again replaces its previous run
         args.append("--overwrite")
     args += list(extra)
