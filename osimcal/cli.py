@@ -235,6 +235,7 @@ def _cmd_ik(args) -> int:
     from .mocap import read_markers
     from .model import load_model
     from .output_folder import check_new_files
+    from .validate import check_time_range
 
     setup = _read_ik_setup(args.setup) if args.setup else None
     model_path = args.model or (setup_file(setup, "model_file") if setup else None)
@@ -248,6 +249,7 @@ def _cmd_ik(args) -> int:
     check_new_files([output, errors], overwrite=args.overwrite,
                     inputs=[model_path, trial_path, args.markers, args.setup, args.tasks])
     start, end = args.start, args.end
+    check_time_range(start, end, ("--start", "--end"))
     if setup and setup.time_range and start is None and end is None:
         start, end = setup.time_range
     model = load_model(model_path, markers=args.markers)
@@ -378,7 +380,7 @@ def _calibration_setup(args):
         options=dataclasses.replace(setup.options, **overrides),
         marker_set_file=Path(args.markers) if args.markers else setup.marker_set_file,
         static_file=Path(args.static) if args.static else setup.static_file,
-        static_time_range=tuple(args.static_range) if args.static_range else setup.static_time_range,
+        static_time_range=_static_range(args.static_range) or setup.static_time_range,
         height=args.height if args.height is not None else setup.height,
         mass=args.mass if args.mass is not None else setup.mass,
         lab_axes=args.rotate or setup.lab_axes,
@@ -400,6 +402,16 @@ def _with_weights(setup, items):
     names = load_model(setup.model_file, markers=setup.marker_set_file).marker_names
     weights = _weights_over(setup.options.weights, names, items)
     return dataclasses.replace(setup, options=dataclasses.replace(setup.options, weights=weights))
+
+
+def _static_range(values):
+    """--static-range START END as a tuple (None when not given), not reversed."""
+    from .validate import check_time_range
+
+    if not values:
+        return None
+    check_time_range(*values, ("--static-range START", "END"))
+    return tuple(values)
 
 
 def _parse_marker_prior(item: str):

@@ -227,6 +227,13 @@ def duplicates(names) -> list[str]:
     return sorted(dups)
 
 
+def check_time_range(start, end, names=("start", "end")) -> None:
+    """ConfigError when a time range (s) is reversed (`start` after `end`), naming both by `names`
+    (the options or arguments they came from); None (an open end) is never reversed."""
+    if start is not None and end is not None and float(start) > float(end):
+        raise ConfigError(f"{names[0]} {float(start):g} is after {names[1]} {float(end):g}: the time range is reversed")
+
+
 def bad_range(lo: float, hi: float) -> str | None:
     """What is wrong with a [lo, hi] range (NaN, or min > max), or None."""
     if np.isnan(lo) or np.isnan(hi):

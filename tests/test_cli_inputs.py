@@ -308,3 +308,16 @@ def test_scale_setup_that_names_no_output(tmp_path, capsys, shared):
     b = load_model(b_path)
     q = np.zeros((1, len(a.coordinates)))
     np.testing.assert_allclose(a.marker_positions(q), b.marker_positions(q), atol=1e-9)
+
+
+def test_a_reversed_time_range_is_said_to_be_reversed(tmp_path, capsys):
+    """ik --start 0.3 --end 0.1 and calibrate --static-range 0.3 0.1: both times lie in the trial;
+    the error says the range is reversed (not 'no frame in the time range'), and nothing is written."""
+    trial = _trial(tmp_path / "walk.trc", 0.0)
+    model = MODELS / "osim" / "wholebody.osim"
+    assert main(["ik", str(model), str(trial), "-o", str(tmp_path / "m.mot"), "--rotate", "zup",
+                 "--start", "0.3", "--end", "0.1"]) == 2
+    assert "--start 0.3 is after --end 0.1" in capsys.readouterr().err
+    assert _calibrate([trial], tmp_path / "out", "--static", str(trial), "--static-range", "0.3", "0.1") == 2
+    assert "--static-range START 0.3 is after END 0.1" in capsys.readouterr().err
+    assert not list(tmp_path.glob("m.mot")) and not (tmp_path / "out").exists()

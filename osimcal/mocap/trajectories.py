@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError, MocapFormatError, OsimcalWarning
+from ..validate import check_time_range
 
 __all__ = ["MarkerTrajectories", "lab_rotation", "check_vertical", "strip_subject_prefix", "strip_prefixes"]
 
@@ -129,8 +130,10 @@ class MarkerTrajectories:
         cols = [self.index(n) for n in names]
         return dataclasses.replace(self, names=tuple(names), positions=self.positions[:, cols, :])
 
-    def between(self, start: float | None, end: float | None) -> MarkerTrajectories:
-        """Frames with start <= t <= end (inclusive, 1 microsecond tolerance); None = open end."""
+    def between(self, start: float | None, end: float | None, names=("start", "end")) -> MarkerTrajectories:
+        """Frames with start <= t <= end (inclusive, 1 microsecond tolerance); None = open end.
+        ConfigError for a reversed range, naming start and end by `names` (`check_time_range`)."""
+        check_time_range(start, end, names)
         lo = -np.inf if start is None else float(start) - 1e-6
         hi = np.inf if end is None else float(end) + 1e-6
         keep = (self.times >= lo) & (self.times <= hi)

@@ -46,6 +46,8 @@ def test_between_is_inclusive_and_errors_name_the_range():
     assert w.metadata["first_frame"] == 3
     with pytest.raises(ConfigError, match=r"trial.trc: no frame in the time range 2-3 s \(the trial spans 0-1 s\)"):
         t.between(2, 3)
+    with pytest.raises(ConfigError, match=r"^start 0.5 is after end 0.2: the time range is reversed$"):
+        t.between(0.5, 0.2)  # the frames exist: the range is reversed, not outside the trial
 
 
 def test_rotated_zup_maps_x_y_z_to_x_z_minus_y_and_records_it():
