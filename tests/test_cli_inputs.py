@@ -321,3 +321,19 @@ def test_a_reversed_time_range_is_said_to_be_reversed(tmp_path, capsys):
     assert _calibrate([trial], tmp_path / "out", "--static", str(trial), "--static-range", "0.3", "0.1") == 2
     assert "--static-range START 0.3 is after END 0.1" in capsys.readouterr().err
     assert not list(tmp_path.glob("m.mot")) and not (tmp_path / "out").exists()
+
+
+def test_a_cut_off_above_one_trials_nyquist_names_that_trial(tmp_path, capsys):
+    """Two trials, the second at a quarter of the rate: a cut-off between the two Nyquist frequencies
+    is refused naming the slow trial's file and its rate, and nothing is written."""
+    import dataclasses
+
+    fast = read_markers(_trial(tmp_path / "fast.trc", 0.0))
+    slow = tmp_path / "slow.trc"
+    write_trc(slow, dataclasses.replace(fast, times=fast.times[::4], positions=fast.positions[::4], rate=fast.rate / 4,
+                                        source=""))
+    cutoff = 0.3 * fast.rate  # below the fast trial's Nyquist (0.5 rate), above the slow one's (0.125 rate)
+    assert _calibrate([tmp_path / "fast.trc", slow], tmp_path / "out", "--filter", f"{cutoff:g}") == 2
+    err = capsys.readouterr().err
+    assert f"slow.trc ({fast.rate / 4:g} Hz): filter cut-off {cutoff:g} Hz must be between" in err
+    assert f"Nyquist frequency {fast.rate / 8:g} Hz" in err and not (tmp_path / "out").exists()

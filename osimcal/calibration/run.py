@@ -58,7 +58,7 @@ def prepare_trial(source, *, rotate, filter_hz, time_range=None):
         trial = trial.between(*time_range)
     trial = trial.without_empty_ends()  # frames without any marker at its ends: not part of the trial
     if filter_hz:
-        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz),
+        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz, source=trial.source),
                                     metadata=dict(trial.metadata, filter_hz=filter_hz))
     return trial
 

@@ -103,7 +103,7 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
             xyz = _fill_gaps(xyz, times, max_gap)
             gaps_filled += int(before - np.isnan(xyz[:, 0]).sum())
         if filter_hz:
-            xyz = lowpass(xyz, rate, filter_hz)
+            xyz = lowpass(xyz, rate, filter_hz, source=str(input))
         positions[:, m, :] = xyz
     view = MarkerTrajectories(times, names, positions, rate, str(input), dict(meta, lab_rotation=R.tolist()))
     check_vertical(view, NOMINAL_HEIGHT_M)

@@ -16,14 +16,16 @@ MIN_RELATIVE_CUTOFF = 1e-3
 """Lowest cut-off as a fraction of the Nyquist frequency: below it the filter design is singular."""
 
 
-def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
-    """Second-order sections of the designed Butterworth low-pass (`order` = designed order)."""
+def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4, source: str | None = None) -> np.ndarray:
+    """Second-order sections of the designed Butterworth low-pass (`order` = designed order);
+    errors start with `source` (the trial's file) when given."""
+    where = f"{source} ({rate:g} Hz): " if source else ""
     if not rate > 0:
-        raise ConfigError(f"sampling rate must be > 0 Hz, got {rate}")
+        raise ConfigError(f"{where}sampling rate must be > 0 Hz, got {rate}")
     nyquist = rate / 2.0
     if not MIN_RELATIVE_CUTOFF * nyquist <= cutoff_hz < nyquist:
-        raise ConfigError(f"filter cut-off {cutoff_hz} Hz must be between {MIN_RELATIVE_CUTOFF * nyquist:g} Hz and the "
-                          f"Nyquist frequency {nyquist:g} Hz (sampling rate {rate:g} Hz)")
+        raise ConfigError(f"{where}filter cut-off {cutoff_hz:g} Hz must be between {MIN_RELATIVE_CUTOFF * nyquist:g} Hz and "
+                          f"the Nyquist frequency {nyquist:g} Hz (sampling rate {rate:g} Hz)")
     if int(order) != order or order < 1:
         raise ConfigError(f"filter order must be a positive integer, got {order}")
     from scipy.signal import butter  # imported on use: scipy.signal takes half a second to load
@@ -37,7 +39,8 @@ def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
-def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen: int | None = None) -> np.ndarray:
+def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen: int | None = None,
+            source: str | None = None) -> np.ndarray:
     """Zero-lag Butterworth low-pass along axis 0, each signal separately, gaps kept.
 
     Parameters
@@ -53,6 +56,7 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
         cut-off, ``ceil(3 * rate / cutoff_hz)``, which keeps edge errors small (on a 2 Hz sine
         at 200 Hz, 6 Hz cut-off: 0.2 % of the amplitude, against 18 % with 12 samples).
         ``padlen=3 * order`` reproduces MATLAB's ``filtfilt`` default, hence CusToM's filtering.
+    source : the trial (file) the signals come from, named in the errors of a bad cut-off.
 
     Returns
     -------
@@ -67,7 +71,7 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
     x = np.asarray(positions, dtype=np.float64)
     from scipy.signal import sosfiltfilt
 
-    sos = butterworth_sos(rate, cutoff_hz, order)
+    sos = butterworth_sos(rate, cutoff_hz, order, source)
     padlen = int(np.ceil(3 * rate / cutoff_hz)) if padlen is None else int(padlen)
     flat = x.reshape(x.shape[0], -1)
     out = np.array(flat, dtype=np.float64, copy=True)

@@ -92,6 +92,8 @@ def test_cutoff_is_validated():
         lowpass(np.zeros(100), 100.0, 60.0)
     with pytest.raises(ConfigError, match="cut-off"):
         lowpass(np.zeros(100), 100.0, 0.0)
+    with pytest.raises(ConfigError, match=r"^walk.trc \(100 Hz\): filter cut-off 60 Hz must be between .* Nyquist frequency 50 Hz"):
+        lowpass(np.zeros(100), 100.0, 60.0, source="walk.trc")
 
 
 def test_fill_gaps_recovers_a_smooth_signal_and_keeps_long_and_edge_gaps():
