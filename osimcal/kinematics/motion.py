@@ -27,6 +27,7 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
     another model) is a `ConfigError`: it would give a motionless pose.
     """
     bare = [coordinate_name(c) for c in table.columns]
+    _check_no_twice(model, table, bare)
     q = np.tile(np.array([c.default_value for c in model.coordinates], dtype=float), (table.n_rows, 1))
     missing = []
     for i, c in enumerate(model.coordinates):
@@ -52,6 +53,21 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
         shown = ", ".join(unknown[:8]) + (", ..." if len(unknown) > 8 else "")
         warnings.warn(f"motion file columns not in the model are ignored: {shown}", OsimcalWarning, stacklevel=2)
     return q
+
+
+def _check_no_twice(model, table: MotionTable, bare: list) -> None:
+    """MocapFormatError naming the file, its column line and both columns (1-based, time is 1) when
+    two columns set one coordinate of the model. OpenSim 4.6 (TimeSeriesTable and Storage alike)
+    keeps both and uses the first without a word; a twin column is a copy-paste or renaming slip."""
+    for c in model.coordinates:
+        where = [j for j, b in enumerate(bare) if b == c.name]
+        if len(where) > 1:
+            a, b = where[:2]
+            names = f"'{table.columns[a]}'" + ("" if table.columns[a] == table.columns[b] else f" and '{table.columns[b]}'")
+            raise MocapFormatError(table.source or "motion",
+                                   f"coordinate '{c.name}' has two columns, {names} (columns {a + 2} and {b + 2}, "
+                                   "time being 1): OpenSim would use the first and ignore the other; rename or remove one",
+                                   table.column_line)
 
 
 def _none_shared(model, table: MotionTable, coordinates: list) -> str:

@@ -55,6 +55,7 @@ class MotionTable:
     name : the first header line ('' for 4.x STOFileAdapter files, which have none).
     header : every ``key=value`` header line, values as strings.
     source : the file read ('' when built in memory).
+    column_line : line number of the column names in `source` (None when built in memory).
     """
 
     times: np.ndarray
@@ -64,6 +65,7 @@ class MotionTable:
     name: str = ""
     header: dict = field(default_factory=dict)
     source: str = ""
+    column_line: int | None = None
 
     def __post_init__(self):
         times, values = _readonly(self.times), _readonly(self.values)
@@ -174,7 +176,7 @@ def read_motion(path) -> MotionTable:
                       "data rows (truncated?); using the data rows", OsimcalWarning, stacklevel=2)
     in_degrees = _parse_degrees(header.get("inDegrees"), path, where.get("inDegrees"))
     _check_numbers(data, columns, numbers, path)
-    return MotionTable(data[:, 0], tuple(columns[1:]), data[:, 1:], in_degrees, name, header, str(path))
+    return MotionTable(data[:, 0], tuple(columns[1:]), data[:, 1:], in_degrees, name, header, str(path), columns_line)
 
 
 def _check_numbers(data, columns, lines, path) -> None:

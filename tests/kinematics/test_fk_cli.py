@@ -33,3 +33,38 @@ def test_fk_without_markers_is_an_error(shared, tmp_path, capsys):
                  "-o", str(tmp_path / "x.trc")])
     assert code == 2 and "no markers" in capsys.readouterr().err
     assert not (tmp_path / "x.trc").exists()
+
+
+LAI = ("corpus", "opencap", "LaiArnoldModified2017_contacts.osim")
+WALK = ("corpus", "opencap", "walking1_videoAndMocap.mot")
+
+
+def _column_line(text: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), start=1) if line.startswith("time"))
+
+
+def test_a_coordinate_with_two_columns_is_bad_input(shared, tmp_path, capsys):
+    """knee_angle_l's column renamed knee_angle_r (or to its /jointset/.../value form): refused naming the
+    file, the column line and both columns (1-based, time 1), not posed from the first with the left knee
+    held at its default; nothing written."""
+    text = shared(*WALK).read_text()
+    names = text.splitlines()[_column_line(text) - 1].split("\t")
+    first, second = names.index("knee_angle_r") + 1, names.index("knee_angle_l") + 1
+    for twin in ("knee_angle_r", "/jointset/knee_l/knee_angle_r/value"):
+        motion = tmp_path / "walk_dup.mot"
+        motion.write_text(text.replace("\tknee_angle_l\t", f"\t{twin}\t", 1))
+        out = tmp_path / "dup.trc"
+        assert main(["fk", str(shared(*LAI)), str(motion), "-o", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"walk_dup.mot:{_column_line(text)}: coordinate 'knee_angle_r' has two columns" in err
+        assert f"(columns {first} and {second}, time being 1)" in err and not out.exists()
+
+
+def test_opensim_keeps_both_twin_columns_and_uses_the_first(osim, shared, tmp_path):
+    """What the refusal above departs from: OpenSim 4.6 reads the twin columns and finds the first."""
+    text = shared(*WALK).read_text()
+    motion = tmp_path / "walk_dup.mot"
+    motion.write_text(text.replace("\tknee_angle_l\t", "\tknee_angle_r\t", 1))
+    table = osim.TimeSeriesTable(str(motion))
+    labels = list(table.getColumnLabels())
+    assert labels.count("knee_angle_r") == 2 and table.getColumnIndex("knee_angle_r") == labels.index("knee_angle_r")
