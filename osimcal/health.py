@@ -65,6 +65,15 @@ OFFSET_BOX_LIMIT = 2
 The box lies beyond every marker prior (3 SDs of a tracking marker and more), so an offset on it
 is a place neither the model nor the priors allow: one is a caution, several are mislabelled
 markers (left and right swapped?), another marker set or the wrong model."""
+SWAP_MATCH = 0.25
+"""Two markers of one segment look swapped when each calibrated location lies within this fraction
+of the distance between their model sites from the other's site (and each moved more than
+`SWAP_PULL_SDS` of its prior SD): labels exchanged between two landmarks closer than the offset
+box (a medial and a lateral malleolus, 0.1 m apart) end there, and no box holds them. Over 988
+calibrations (truth subjects, corpus and QA runs) only a deliberate swap came this close."""
+SWAP_PULL_SDS = 3.0
+"""Prior SDs each of a swapped pair's offsets exceeds (the calibration's warning on offsets far
+outside their prior uses the same 3)."""
 UPRIGHT_TILT_LIMIT_DEG = 60.0
 """Median tilt (deg) of the root body from its default-pose orientation beyond which a trial's
 vertical axis is taken not to be the model's: gait, running, sit-to-stand tilt the pelvis by tens
@@ -283,6 +292,39 @@ def _offset_box_check(summary: dict) -> dict:
     return check
 
 
+def _swap_check(summary: dict) -> dict:
+    """Pairs of markers of one segment each calibrated onto the other's model site (`SWAP_MATCH`)."""
+    offsets = summary.get("marker_offsets") or {}
+    if not offsets:
+        return {}
+    pairs = _swapped_pairs(offsets, summary.get("markers") or {})
+    items = [f"{a} and {b} (each moved {1000 * da:.0f} / {1000 * db:.0f} mm onto the other's site, {1000 * gap:.0f} mm "
+             "apart)" for a, b, gap, da, db in pairs]
+    return _check(not pairs, "markers that look swapped: " + "; ".join(items) + ": their labels are likely exchanged in the "
+                  "trials (fix the labels, or give the markers their true sites)", swapped=[[a, b] for a, b, *_ in pairs])
+
+
+def _swapped_pairs(offsets: dict, priors: dict) -> list:
+    """[(a, b, m between their sites, |offset a| m, |offset b| m)] of `_swap_check`'s pairs."""
+    by_body = {}
+    for name, entry in sorted(offsets.items()):
+        if "location_m" in entry and "displacement_m" in entry:  # (a summary of an older osimcal has no locations)
+            by_body.setdefault(entry.get("body"), []).append(name)
+    out = []
+    for names in by_body.values():
+        moved = {n: np.asarray(offsets[n]["displacement_m"], float) for n in names}
+        at = {n: np.asarray(offsets[n]["location_m"], float) for n in names}
+        site = {n: at[n] - moved[n] for n in names}
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                gap = float(np.linalg.norm(site[a] - site[b]))
+                pulled = all(np.linalg.norm(moved[n]) > SWAP_PULL_SDS * priors.get(n, {}).get("sigma_m", 0.0) for n in (a, b))
+                onto = max(np.linalg.norm(at[a] - site[b]), np.linalg.norm(at[b] - site[a])) < SWAP_MATCH * gap
+                if pulled and onto:
+                    out.append((a, b, gap, float(np.linalg.norm(moved[a])), float(np.linalg.norm(moved[b]))))
+    return out
+
+
 HEIGHT_START_MISMATCH = (0.10, 0.20)
 """The uniform factor fitted to the data and the one from the height may differ by this fraction
 (model height from meshes or given; measured without meshes, which falls short) before the
@@ -441,6 +483,9 @@ def calibration_health(summary: dict) -> dict:
     box = _offset_box_check(summary)
     if box:
         checks["offset_box"] = box
+    swapped = _swap_check(summary)
+    if swapped:
+        checks["swapped_markers"] = swapped
     checks.update(_start_check(summary))
     checks.update(_polish_check(summary))
     stage = _stage_frames_check(summary, errors)

@@ -169,6 +169,27 @@ def test_offsets_on_their_box_fail_the_verdict_from_two_markers():
     assert not two["trustworthy"] and "marker offsets on the 100 mm box that bounds them (a, c)" in two["problems"][0]
 
 
+def test_two_markers_each_calibrated_onto_the_others_site_look_swapped():
+    """A medial and a lateral ankle marker 0.1 m apart, their labels exchanged: each offset carries
+    it onto the other's site, inside the 100 mm box, so no box check sees it. Moved towards each
+    other but not onto, or one moved alone, or within the priors' 3 SDs: not a swap."""
+    def offsets(moved_a, moved_b, sigma=0.005):
+        site = {"ank": np.array([0.0, -0.4, 0.05]), "mank": np.array([0.0, -0.4, -0.05])}
+        moved = {"ank": np.asarray(moved_a), "mank": np.asarray(moved_b)}
+        return {"marker_offsets": {n: {"body": "tibia_r", "displacement_m": moved[n].tolist(),
+                                       "location_m": (site[n] + moved[n]).tolist()} for n in site},
+                "markers": {n: {"sigma_m": sigma} for n in site}, "inputs": {"options": _BOUNDS}}
+
+    swapped = calibration_health(_summary(**offsets([0.004, 0.0, -0.095], [-0.003, 0.002, 0.097])))
+    assert not swapped["trustworthy"] and swapped["checks"]["swapped_markers"]["swapped"] == [["ank", "mank"]]
+    assert "ank and mank (each moved 95 / 97 mm onto the other's site, 100 mm apart)" in swapped["problems"][0]
+    assert swapped["checks"]["offset_box"]["ok"]
+    for a, b, sigma in (([0.0, 0.0, -0.04], [0.0, 0.0, 0.04], 0.005), ([0.0, 0.0, -0.1], [0.0, 0.0, 0.0], 0.005),
+                        ([0.004, 0.0, -0.095], [-0.003, 0.002, 0.097], 0.04)):
+        health = calibration_health(_summary(**offsets(a, b, sigma)))
+        assert health["checks"]["swapped_markers"] == {"ok": True, "swapped": []}, (a, b, sigma)
+
+
 def test_left_and_right_labels_swapped_are_not_trustworthy(shared, tmp_path):
     """Every R./L. label of the walk and the static swapped: the mirrored subject fits at a
     plausible marker error (13.4 mm with the default options), but only with offsets pushed to
