@@ -40,6 +40,10 @@ def _png(fig, tight: bool = True) -> bytes:
     zlib level 1: the pixels savefig gives, ~15 % sooner, and files within a few % of level 6's."""
     from PIL import Image  # noqa: PLC0415 (matplotlib requires Pillow)
 
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if not axis.label.get_text():
+                axis.set_label_coords(0.5, 0.5)  # matplotlib measures every tick label to place an axis label, even none
     if tight:
         fig.tight_layout()
     fig.canvas.draw()
@@ -282,7 +286,8 @@ class JointAngles:
             line.set_data(times, to_unit(q[:, i]))
         for ax in axes:
             ax.relim()
-            ax.autoscale_view()
+            ax.autoscale_view(scalex=False)
+        axes[0].autoscale_view(scaley=False)  # the shared time axis, once (each panel's call scales all panels)
         suptitle.set_text(title)
         return _png(fig, tight=False)
 
