@@ -40,6 +40,7 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
             q[:, i] = np.radians(values) if (table.in_degrees and c.motion_type == "rotational") else values
         else:
             missing.append(c.name)
+    _check_angles(model, table, q)
     dependent = {model.coordinates[c.dependent].name for c in model.couplers}
     missing = [m for m in missing if m not in dependent]
     independent = [c.name for c in model.coordinates if c.name not in dependent]
@@ -53,6 +54,47 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
         shown = ", ".join(unknown[:8]) + (", ..." if len(unknown) > 8 else "")
         warnings.warn(f"motion file columns not in the model are ignored: {shown}", OsimcalWarning, stacklevel=2)
     return q
+
+
+ANGLE_RANGE_WIDTHS = 3.0
+"""A rotational value more than this many range widths outside its coordinate's range (and beyond
+one turn) is no angle: degrees read as radians put walking angles 20-60 widths outside."""
+UNBOUNDED_LIMIT_RAD = 4 * np.pi
+"""The limit (rad) of a coordinate whose range spans a turn or more (OpenSim's default -10..10)."""
+
+
+def _check_angles(model, table: MotionTable, q: np.ndarray) -> None:
+    """MocapFormatError naming the file, coordinate, value, time and range when a rotational value
+    (q in rad, (N, n_coordinates)) lies far outside its coordinate's range (`ANGLE_RANGE_WIDTHS`,
+    `UNBOUNDED_LIMIT_RAD`): degrees labelled inDegrees=no, most often, which poses markers km away."""
+    worst, flagged = None, 0
+    for i, c in enumerate(model.coordinates):
+        if c.motion_type != "rotational" or not np.isfinite(q[:, i]).any():
+            continue
+        lo, hi = (float(v) for v in c.range)
+        width = hi - lo
+        if np.isfinite(width) and width < 2 * np.pi:
+            excess = np.maximum(lo - q[:, i], q[:, i] - hi) / max(width, 1e-9)
+            bad = (excess > ANGLE_RANGE_WIDTHS) & (np.abs(q[:, i]) > 2 * np.pi)
+        else:
+            excess = np.abs(q[:, i]) / UNBOUNDED_LIMIT_RAD
+            bad = excess > 1.0
+        if bad.any():
+            flagged += 1
+            k = int(np.argmax(np.where(bad, excess, -np.inf)))
+            if worst is None or excess[k] > worst[0]:
+                worst = (float(excess[k]), c, k)
+    if worst is None:
+        return
+    _, c, k = worst
+    value = float(q[k, model.coordinate_names.index(c.name)])
+    others = f" (and {flagged - 1} other coordinate(s))" if flagged > 1 else ""
+    hint = ("are the values degrees labelled inDegrees=no? Write inDegrees=yes in the header" if not table.in_degrees
+            else "no angle reaches that")
+    raise MocapFormatError(table.source or "motion",
+                           f"coordinate '{c.name}' reaches {value:.4g} rad ({np.degrees(value):.4g} deg) at "
+                           f"{table.times[k]:.9g} s, far outside its range [{c.range[0]:.4g}, {c.range[1]:.4g}] rad"
+                           f"{others}: {hint}")
 
 
 def _check_no_twice(model, table: MotionTable, bare: list) -> None:

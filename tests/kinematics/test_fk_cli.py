@@ -68,3 +68,56 @@ def test_opensim_keeps_both_twin_columns_and_uses_the_first(osim, shared, tmp_pa
     table = osim.TimeSeriesTable(str(motion))
     labels = list(table.getColumnLabels())
     assert labels.count("knee_angle_r") == 2 and table.getColumnIndex("knee_angle_r") == labels.index("knee_angle_r")
+
+
+def test_degrees_labelled_radians_are_refused_not_posed_km_away(shared, tmp_path, capsys):
+    """walking1 (degrees) with inDegrees=no: refused naming the file and a coordinate far outside its
+    range, with the inDegrees hint; nothing written. The same motion in radians, labelled so, poses."""
+    text = shared(*WALK).read_text()
+    assert "inDegrees=yes" in text
+    motion = tmp_path / "walk_mislabel.mot"
+    motion.write_text(text.replace("inDegrees=yes", "inDegrees=no"))
+    out = tmp_path / "mis.trc"
+    assert main(["fk", str(shared(*LAI)), str(motion), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "walk_mislabel.mot: coordinate '" in err and "far outside its range" in err
+    assert "Write inDegrees=yes in the header" in err and not out.exists()
+    from osimcal.mocap import write_motion
+    from osimcal.model import load_model
+    table, model = read_motion(shared(*WALK)), load_model(shared(*LAI))
+    rotational = [model.coordinates[model.coordinate_names.index(c)].motion_type == "rotational"
+                  if c in model.coordinate_names else False for c in table.columns]
+    radians = np.where(rotational, np.radians(table.values), table.values)
+    write_motion(tmp_path / "walk_rad.mot", table.times, table.columns, radians, in_degrees=False)
+    assert main(["fk", str(shared(*LAI)), str(tmp_path / "walk_rad.mot"), "-o", str(tmp_path / "rad.trc")]) == 0
+    np.testing.assert_allclose(read_trc(tmp_path / "rad.trc").positions[:, :5],
+                               _fk_positions(shared(*LAI), shared(*WALK), tmp_path)[:, :5], atol=1e-6)
+
+
+def _fk_positions(model, motion, tmp_path):
+    assert main(["fk", str(model), str(motion), "-o", str(tmp_path / "deg.trc")]) == 0
+    return read_trc(tmp_path / "deg.trc").positions
+
+
+def test_a_coordinate_spanning_a_turn_may_reach_two_turns_not_more(tmp_path):
+    """The shipped model's pelvis_rotation spans [-pi, pi]: 3 pi rad (a subject turning round) is taken,
+    5 pi rad (beyond 4 pi) is no angle and is refused naming it."""
+    import pytest
+
+    from osimcal.errors import MocapFormatError
+    from osimcal.kinematics.motion import coordinates_from_motion
+    from osimcal.mocap.motion import MotionTable
+    from osimcal.model import load_model
+    from tests.conftest import REPO
+
+    model = load_model(REPO / "models" / "osim" / "wholebody.osim")
+
+    def table(turn):
+        return MotionTable(np.array([0.0, 0.01]), ("pelvis_rotation",), np.array([[0.0], [turn]]), False, source="turn.mot")
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q = coordinates_from_motion(model, table(3 * np.pi))
+        assert q[1, model.coordinate_names.index("pelvis_rotation")] == pytest.approx(3 * np.pi)
+        with pytest.raises(MocapFormatError, match=r"turn.mot: coordinate 'pelvis_rotation' reaches 15.71 rad .* at 0.01 s"):
+            coordinates_from_motion(model, table(5 * np.pi))
