@@ -715,7 +715,8 @@ def _add_scale(sub) -> None:
 
 def _cmd_report(args) -> int:
     """`osimcal report OUTDIR`: the report of the calibrations in OUTDIR, from its files (OsimcalError,
-    exit 2, writing nothing, when there is none)."""
+    exit 2, writing nothing, when there is none); exit 3 when one of them is not trustworthy, unless
+    --accept-poor."""
     from pathlib import Path
 
     from .report import write_report
@@ -729,7 +730,7 @@ def _cmd_report(args) -> int:
     for problem in report.problems:
         print(f"report: {problem}", file=sys.stderr)
     print(f"report: {Path(args.outdir).resolve() / 'report.html'} (and report.md, report_*.csv, report_*.png)")
-    return 0
+    return _health_exit(args, report.verdict) if getattr(args, "show_verdict", True) else 0  # calibrate: its own exit
 
 
 def _parse_references(items) -> dict:
@@ -762,6 +763,8 @@ def _add_report(sub) -> None:
     p.add_argument("--fresh", action="store_true",
                    help="leave out the reference models and comparison of the folder's previous report (report_inputs.json), "
                         "which a report run without --reference / --compare reuses")
+    p.add_argument("--accept-poor", action="store_true",
+                   help="exit 0 even when a calibration in the folder is flagged as not trustworthy (else exit 3)")
     p.set_defaults(func=_cmd_report)
 
 

@@ -187,8 +187,11 @@ def test_health_verdict_priors_and_undetermined_lengths_are_shown(gait_outdir, t
     summary["lengths"] = {"femur_r->tibia_r": {"measured": True}, "pelvis->femur_r": {"measured": False, "follows": "pelvis"},
                           "calcn_r->toes_r": {"measured": True, "prior_share": 0.97, "measured_by": "the priors"}}
     (out / "calibration.json").write_text(json.dumps(summary))
-    assert cli.main(["report", str(out)]) == 0
-    assert "report: NOT TRUSTWORTHY:\n  - walk1+walk2: the thighs stop at their bounds" in capsys.readouterr().err
+    assert cli.main(["report", str(out)]) == 3  # as calibrate exits on it (README: 3 ran, not to be trusted)
+    err = capsys.readouterr().err
+    assert "report: NOT TRUSTWORTHY:\n  - walk1+walk2: the thighs stop at their bounds" in err and "(exit 3; --accept-poor" in err
+    assert cli.main(["report", str(out), "--accept-poor"]) == 0
+    assert "accepted with --accept-poor" in capsys.readouterr().err
     md = (out / "report.md").read_text().splitlines()
     assert md[2] == "## Verdict" and md[4].startswith("NOT TRUSTWORTHY") and "the thighs stop at their bounds" in md[6]
     md = "\n".join(md)
