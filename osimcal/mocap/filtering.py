@@ -25,7 +25,7 @@ def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4, source: str |
     nyquist = rate / 2.0
     if not MIN_RELATIVE_CUTOFF * nyquist <= cutoff_hz < nyquist:
         raise ConfigError(f"{where}filter cut-off {cutoff_hz:g} Hz must be between {MIN_RELATIVE_CUTOFF * nyquist:g} Hz and "
-                          f"the Nyquist frequency {nyquist:g} Hz (sampling rate {rate:g} Hz)")
+                          f"the Nyquist frequency {nyquist:g} Hz" + ("" if source else f" (sampling rate {rate:g} Hz)"))
     if int(order) != order or order < 1:
         raise ConfigError(f"filter order must be a positive integer, got {order}")
     from scipy.signal import butter  # imported on use: scipy.signal takes half a second to load
