@@ -104,6 +104,7 @@ class CalibrationResult:
     options: CalibrationOptions | None = None  # the options it ran with
     static: str | None = None  # the static trial's name among `ik`, if any
     stage_frames: dict = field(default_factory=dict)  # motion frames of the geometric stages, unknowns per segment
+    setup: object | None = None  # the CalibrationSetup of files and subject it ran on, when they were paths
 
     @property
     def health(self) -> dict:

@@ -7,6 +7,7 @@ file in the output folder.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from ..model.xmlutil import child, elements
 from ..model.write import write_model
 from .calibrate import PRIOR_SET_SHARE, CalibrationResult
 from .geometry import location_in_frame, segment_lengths
+from .setup import setup_inputs, write_setup
 
 __all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
 
@@ -120,9 +122,17 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
 
 def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None = None, input_files=(), mass=None,
                       model_name: str | None = None) -> list[Path]:
-    """Write every output of a calibration into `outdir`; returns the paths written."""
+    """Write every output of a calibration into `outdir`; returns the paths written. A result whose
+    inputs were files (`result.setup`) records them in calibration.json and setup_calibrate.xml
+    (so a rerun or a report finds them), and its mass scales the model, unless `inputs` / `mass`
+    are given."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    setup = result.setup
+    if setup is not None:
+        recorded, files = setup_inputs(setup)
+        inputs, input_files = recorded if inputs is None else inputs, input_files or files
+        mass = setup.mass if mass is None else mass
     stem = model_name or (Path(result.generic.path).stem if result.generic.path else "model")
     written = []
     calibrated = calibrated_document_model(result, mass=mass)
@@ -135,4 +145,7 @@ def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None 
     with atomic_write(path, inputs=input_files) as handle:
         json.dump(summary, handle, indent=2)
     written.append(path)
+    if setup is not None:
+        written.append(write_setup(dataclasses.replace(setup, results_directory=outdir), outdir / "setup_calibrate.xml",
+                                   inputs=input_files))
     return written

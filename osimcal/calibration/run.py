@@ -15,7 +15,7 @@ from ..health import empty_frames_text
 from ..validate import check_height, check_options, check_subject, check_trial_size
 from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
 from .output import write_calibration
-from .setup import CalibrationSetup, check_setup, write_setup
+from .setup import CalibrationSetup, check_setup
 
 __all__ = ["calibrate", "run_setup", "trial_names", "static_name", "prepare_trial"]
 
@@ -118,6 +118,8 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
 
     check_subject(height, mass, filter_hz)
     check_options(options)
+    given = _given_files(model, markers, trials, static)
+    given_options = options
     if isinstance(model, (str, Path)):
         model = load_model(model, markers=markers)
     if height is not None:
@@ -145,7 +147,25 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     result = calibrate_trials(model, named, static=static_named, uniform_factor=factor, options=options, progress=progress,
                               height=height, start=start)
     result.warnings[:0] = notes
+    if given is not None:
+        result.setup = CalibrationSetup(**given, static_time_range=static_time_range, height=height, model_height=model_height,
+                                        geometry=tuple(Path(g) for g in geometry), mass=mass, lab_axes=rotate,
+                                        filter_cutoff=filter_hz, options=given_options)
     return result
+
+
+def _given_files(model, markers, trials, static) -> dict | None:
+    """The `CalibrationSetup` file fields of `calibrate`'s arguments, or None when one of them is
+    not a file (a model built in memory, trials given as MarkerTrajectories or named by the caller)."""
+    if isinstance(model, (str, Path)):
+        model_file, marker_set_file = Path(model), Path(markers) if markers else None
+    else:
+        model_file, marker_set_file = getattr(model, "path", None), getattr(model, "marker_set_file", None)
+    paths = (*([] if isinstance(trials, dict) else trials), *(() if static is None else (static,)))
+    if model_file is None or isinstance(trials, dict) or not all(isinstance(p, (str, Path)) for p in paths):
+        return None
+    return {"model_file": Path(model_file), "marker_set_file": marker_set_file, "trial_files": tuple(Path(t) for t in trials),
+            "static_file": Path(static) if static is not None else None}
 
 
 def run_setup(setup: CalibrationSetup, outdir=None, progress=None) -> tuple[CalibrationResult, list[Path]]:
@@ -157,11 +177,6 @@ def run_setup(setup: CalibrationSetup, outdir=None, progress=None) -> tuple[Cali
                        static_time_range=setup.static_time_range, markers=setup.marker_set_file, height=setup.height,
                        mass=setup.mass, rotate=setup.lab_axes, filter_hz=setup.filter_cutoff, options=setup.options,
                        progress=progress, model_height=setup.model_height, geometry=setup.geometry)
-    inputs = [p for p in (setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files) if p]
-    summary_inputs = {"model_file": str(setup.model_file), "marker_set_file": str(setup.marker_set_file or ""),
-                      "trial_files": [str(t) for t in setup.trial_files], "static_file": str(setup.static_file or ""),
-                      "height_m": setup.height, "model_height_m": setup.model_height, "mass_kg": setup.mass, "lab_axes": setup.lab_axes,
-                      "filter_cutoff_hz": setup.filter_cutoff, "options": dataclasses.asdict(setup.options)}
-    written = write_calibration(result, outdir, inputs=summary_inputs, input_files=inputs, mass=setup.mass)
-    written.append(write_setup(setup, outdir / "setup_calibrate.xml", inputs=inputs))
+    result.setup = setup
+    written = write_calibration(result, outdir)
     return result, written

@@ -24,7 +24,7 @@ from ..validate import check_options, check_subject
 from .calibrate import CalibrationOptions
 from .priors import as_spec
 
-__all__ = ["CalibrationSetup", "read_setup", "write_setup", "template"]
+__all__ = ["CalibrationSetup", "read_setup", "write_setup", "setup_inputs", "template"]
 
 TOOL = "OsimcalCalibrationTool"
 
@@ -276,6 +276,16 @@ def _relative(path, base: Path) -> Path | None:
         return absolute
     ups = len(relative.parts) - len([p for p in relative.parts if p != ".."])
     return relative if ups <= MAX_UP else absolute
+
+
+def setup_inputs(setup: CalibrationSetup) -> tuple[dict, list]:
+    """(calibration.json's "inputs" of a setup, the input files an output must never replace)."""
+    files = [p for p in (setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files) if p]
+    recorded = {"model_file": str(setup.model_file), "marker_set_file": str(setup.marker_set_file or ""),
+                "trial_files": [str(t) for t in setup.trial_files], "static_file": str(setup.static_file or ""),
+                "height_m": setup.height, "model_height_m": setup.model_height, "mass_kg": setup.mass, "lab_axes": setup.lab_axes,
+                "filter_cutoff_hz": setup.filter_cutoff, "options": dataclasses.asdict(setup.options)}
+    return recorded, files
 
 
 def write_setup(setup: CalibrationSetup, path, *, inputs=()) -> Path:

@@ -8,6 +8,7 @@ replaced, new ones appended, as OpenSim's Scale tool does), so writing the model
 from __future__ import annotations
 
 import copy
+import dataclasses
 import warnings
 from pathlib import Path
 
@@ -418,9 +419,10 @@ def load_model(path, markers=None) -> Model:
         if path.suffix.lower() == ".osim":
             raise
         raise OsimParseError(path, f"{not_a_model(path)}; as XML: {exc.message}", exc.line) from None
-    if markers is not None:
-        attach_marker_set(tree, markers, 20000 if _is_legacy(tree, path) else _version(tree.getroot(), path))
-    return model_from_tree(tree, path)
+    if markers is None:
+        return model_from_tree(tree, path)
+    attach_marker_set(tree, markers, 20000 if _is_legacy(tree, path) else _version(tree.getroot(), path))
+    return dataclasses.replace(model_from_tree(tree, path), marker_set_file=Path(markers))
 
 
 def _is_legacy(tree, path) -> bool:

@@ -205,6 +205,7 @@ class Model:
     length_units: str = "meters"
     gravity: np.ndarray | None = None
     point_constraints: tuple[PointConstraint, ...] = ()
+    marker_set_file: Path | None = None  # the MarkerSet .xml `load_model` attached, if any
 
     # --- names -----------------------------------------------------------------------------
     @property

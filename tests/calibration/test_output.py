@@ -90,3 +90,29 @@ def test_a_joint_on_offset_frames_of_rotated_offset_frames_scales_as_in_opensim(
     np.testing.assert_allclose(written.marker_positions(q), moved.marker_positions(q), rtol=0, atol=1e-12)
     write_model(written, tmp_path / "written.osim")
     assert opensim_fk_error(osim, tmp_path / "written.osim", moved) < 1e-9
+
+
+def test_a_python_api_run_records_its_inputs_as_the_cli_does(shared, tmp_path):
+    """`calibrate(model, paths...)` then `write_calibration(result, folder)`: calibration.json names the
+    files, height and mass it ran on, setup_calibrate.xml reruns it, and the mass scales the
+    written model (the API's folder is a CLI folder: once its inputs were lost, qa24 F5)."""
+    import json
+    import warnings
+
+    from osimcal.calibration import CalibrationOptions, calibrate, read_setup, write_calibration
+
+    case = lambda name: shared("gait2392", name)  # noqa: E731
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = load_model(case("gait2392_simbody.osim"), markers=case("gait2392_Scale_MarkerSet.xml"))  # as in the README
+        result = calibrate(model, [case("subject01_walk1.trc")], static=case("subject01_static.trc"), height=1.80, mass=72.6,
+                           options=CalibrationOptions(frames=6, polish_frames=10, holdout=False, max_iterations=1))
+        write_calibration(result, tmp_path / "api")
+    inputs = json.loads((tmp_path / "api" / "calibration.json").read_text())["inputs"]
+    assert inputs["height_m"] == 1.80 and inputs["mass_kg"] == 72.6 and inputs["options"]["frames"] == 6
+    assert inputs["trial_files"] == [str(case("subject01_walk1.trc"))] and inputs["static_file"] == str(case("subject01_static.trc"))
+    setup = read_setup(tmp_path / "api" / "setup_calibrate.xml")
+    assert setup.trial_files == (case("subject01_walk1.trc").resolve(),) and setup.height == 1.80 and setup.mass == 72.6
+    assert setup.marker_set_file == case("gait2392_Scale_MarkerSet.xml").resolve()
+    written = load_model(next((tmp_path / "api").glob("*_calibrated.osim")))
+    assert sum(b.mass for b in written.bodies) == pytest.approx(72.6, rel=1e-9)
