@@ -36,6 +36,9 @@ __all__ = [
     "OUTLIER_Z",
     "UPRIGHT_TILT_LIMIT_DEG",
     "root_tilt",
+    "off_markers_and_frames",
+    "MARKER_OFF",
+    "FRAME_OFF",
 ]
 
 REJECT_MEAN_ERROR_M = 0.030
@@ -128,19 +131,123 @@ def empty_frames_text(empty) -> str:
             "(not counted as failures)")
 
 
-def _failed_frames_check(trials: dict, empty: dict | None = None) -> dict:
+def _failed_frames_check(trials: dict, empty: dict | None = None, off: dict | None = None) -> dict:
     """trials: {name: (failed frames, frames)}; empty: {name: (start, end)} frames without any
-    marker left out at the trial's ends (a caution)."""
-    bad = {n: (f, t) for n, (f, t) in trials.items() if t and f / t > FAILED_FRAMES_LIMIT}
-    text = ", ".join(f"{n} {f} of {t}" for n, (f, t) in bad.items())
-    out = _check(not bad, f"IK failed on too many frames (fewer than the markers it needs): {text}",
+    marker left out at the trial's ends (a caution); off: {name: `off_markers_and_frames` dict},
+    whose off frames count with the failed ones."""
+    off = {n: f for n, f in (off or {}).items() if f and f.get("frames")}
+    count = {n: f + (off[n]["frames"] if n in off else 0) for n, (f, _) in trials.items()}
+    bad = {n: (f, t) for n, (f, t) in trials.items() if t and count[n] / t > FAILED_FRAMES_LIMIT}
+    text = ", ".join(f"{n} {f} of {t}" + (_off_frames_text(off[n]) if n in off else "") for n, (f, t) in bad.items())
+    out = _check(not bad, f"IK failed on too many frames (fewer than the markers it needs, or a fit far off the "
+                          f"trial's: more than {100 * FAILED_FRAMES_LIMIT:.0f} % in all): {text}",
                  failed={n: int(f) for n, (f, _) in trials.items()}, frames={n: int(t) for n, (_, t) in trials.items()},
-                 limit_fraction=FAILED_FRAMES_LIMIT)
+                 off={n: int(f["frames"]) for n, f in off.items()}, limit_fraction=FAILED_FRAMES_LIMIT)
     empty = {n: tuple(int(v) for v in e) for n, e in (empty or {}).items() if any(e)}
+    notes = [f"{n}: {empty_frames_text(e)}" for n, e in empty.items()]
+    notes += [f"{n}: {f['frames']} frames off{_off_frames_text(f)}" for n, f in off.items() if n not in bad]
     if empty:
         out["empty_frames"] = empty
-        if out["ok"]:
-            out["caution"] = "; ".join(f"{n}: {empty_frames_text(e)}" for n, e in empty.items())
+    if out["ok"] and notes:
+        out["caution"] = "; ".join(notes)
+    return out
+
+
+def _off_frames_text(found: dict) -> str:
+    """' and N frames off (frames A-B: X mm RMS against Y mm typical)' of an `off_markers_and_frames` dict."""
+    return (f" and {found['frames']} frames off (frames {_spans_text(found['spans'])}: {1000 * found['rms_m']:.1f} mm RMS "
+            f"against the trial's typical {1000 * found['typical_rms_m']:.1f} mm; their poses are not the subject's)")
+
+
+MARKER_OFF = (5.0, 0.100)
+"""A marker is off in a frame when its error is above this many times the frame's median marker
+error and above this many metres: it no longer follows the subject (stuck, fallen off, a gap filled
+by holding its last value, a label swapped). 100 mm is the calibration's offset box
+(`CalibrationOptions.max_displacement`): no marker sits that far from its model site. Measured
+(osimcal's IK after calibrate, default options): on the shared real and OpenSim-made trials no
+marker error above 100 mm is more than 2.5 times its frame's median (gait10dof18musc static:
+R.Heel 121 mm in frames of 61 mm RMS), and no error above 5 times its frame's median exceeds 62 mm
+(gait2392 subject01 static: R.Acromium 62 mm, 14 times, in every frame; the sample throws: 52 mm);
+a toe marker frozen for 60 % of an OpenSim-made walk: 100-930 mm, 5-35 times the frame median."""
+FRAME_OFF = (5.0, 0.030)
+"""A frame is off when its RMS marker error is above this many times the trial's median frame RMS
+and above this many metres (`REJECT_MEAN_ERROR_M`): its pose is not the subject's. Off frames count
+with the failed ones against `FAILED_FRAMES_LIMIT`. Measured (as for `MARKER_OFF`): on the shared
+trials no frame above 5 times the median exceeds 13 mm RMS (the sample throws, 19 mm at 8.4 times),
+and no frame above 30 mm RMS is more than 1.2 times its trial's median (trials that fit badly
+throughout: gait10dof18musc static 61 mm, constraintTest 56 mm); toe labels swapped for 10 frames of
+an OpenSim-made walk: frames of 30-66 mm RMS against a median of 3 mm."""
+
+
+def _runs(mask) -> list:
+    """[(first, last)] of the runs of True in mask (N,)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=int), 0]))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def off_markers_and_frames(result) -> dict:
+    """Where an `IKResult`'s markers and frames are off (`MARKER_OFF`, `FRAME_OFF`), as plain data:
+    {"markers": {name: {"frames": n, "span": [first, last], "error_m": mean error where off,
+    "others_m": mean frame median there}}, "frames": n off (either rule), "spans": [[first, last],
+    ...], "rms_m": mean RMS of the off frames, "typical_rms_m": median frame RMS}. Frames are
+    the result's rows; failed frames are never off."""
+    errors = np.array(result.errors, dtype=float)
+    ok = ~np.asarray(result.failed, dtype=bool)
+    errors[~ok] = np.nan
+    seen = np.isfinite(errors)
+    filled = np.where(seen, errors, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        median = np.nanmedian(np.where(seen.any(axis=1)[:, None], errors, 0.0), axis=1)
+        rms = np.sqrt((filled ** 2).sum(axis=1) / seen.sum(axis=1))
+    typical = float(np.nanmedian(rms[ok])) if ok.any() else 0.0
+    ratio, floor = MARKER_OFF
+    off = seen & (filled > np.maximum(ratio * median[:, None], floor))
+    names = getattr(result, "marker_names", None) or [f"marker {k}" for k in range(errors.shape[1])]
+    markers = {}
+    for k in np.flatnonzero(off.any(axis=0)):
+        rows = off[:, k]
+        markers[str(names[k])] = {"frames": int(rows.sum()), "span": [int(np.flatnonzero(rows)[0]), int(np.flatnonzero(rows)[-1])],
+                                  "error_m": float(filled[rows, k].mean()), "others_m": float(median[rows].mean())}
+    ratio, floor = FRAME_OFF
+    frames = off.any(axis=1) | (ok & (rms > max(ratio * typical, floor)))
+    return {"markers": markers, "frames": int(frames.sum()), "spans": [list(r) for r in _runs(frames)],
+            "rms_m": float(rms[frames].mean()) if frames.any() else None, "typical_rms_m": typical}
+
+
+def _spans_text(spans, limit: int = 4) -> str:
+    shown = [f"{a}-{b}" if b > a else f"{a}" for a, b in spans[:limit]]
+    return ", ".join(shown) + (", ..." if len(spans) > limit else "")
+
+
+def _off_markers_text(name: str, markers: dict, frames: int) -> str:
+    """One trial's off markers ({name: entry of `off_markers_and_frames`}), the worst first: the one
+    that drags the pose, or the first of two swapped ones; the others are listed after it."""
+    order = sorted(markers, key=lambda m: -markers[m]["error_m"] * markers[m]["frames"])
+    worst = markers[order[0]]
+    text = (f"{name}: marker {order[0]} is off in {worst['frames']} of {frames} frames (frames {worst['span'][0]}-{worst['span'][1]}): "
+            f"{1000 * worst['error_m']:.0f} mm mean error there against {1000 * worst['others_m']:.1f} mm for the frame's other markers (median)")
+    if len(order) > 1:
+        text += "; also off: " + ", ".join(f"{m} ({markers[m]['frames']} frames, {markers[m]['span'][0]}-{markers[m]['span'][1]}, "
+                                           f"{1000 * markers[m]['error_m']:.0f} mm)" for m in order[1:6]) + (", ..." if len(order) > 6 else "")
+    return (text + f": it no longer follows the subject (lost, stuck, a gap filled by holding its last value, labels swapped in "
+            f"those frames?) or drags the pose of the others; drop it (--weight {order[0]}=0) or fix its gap or labels")
+
+
+def _off_markers_check(trials: dict) -> dict:
+    """trials: {name: (`off_markers_and_frames` dict, frames)}. A marker off in more than
+    FAILED_FRAMES_LIMIT of a trial's frames fails (there it drags the pose away from the subject's);
+    off in fewer frames, it is a caution."""
+    problems, cautions = [], []
+    for name, (found, frames) in trials.items():
+        markers = (found or {}).get("markers", {})
+        if not markers:
+            continue
+        many = frames and max(m["frames"] for m in markers.values()) / frames > FAILED_FRAMES_LIMIT
+        (problems if many else cautions).append(_off_markers_text(name, markers, frames))
+    out = _check(not problems, "; ".join(problems), markers={n: (f or {}).get("markers", {}) for n, (f, _) in trials.items()},
+                 limit=list(MARKER_OFF), limit_fraction=FAILED_FRAMES_LIMIT)
+    if out["ok"] and cautions:
+        out["caution"] = "; ".join(cautions)
     return out
 
 
@@ -180,15 +287,17 @@ def median_tilt(result) -> float | None:
 
 
 def ik_health(result, what: str = "IK") -> dict:
-    """Verdict on one `IKResult`: its mean marker distance, its failed frames, whether its frames
+    """Verdict on one `IKResult`: its mean marker distance, markers that are off, its failed (or off) frames, whether its frames
     settled, whether measured markers determine its coordinates and whether the model stands."""
     ok = ~np.asarray(result.failed)
     errors = np.asarray(result.errors)[ok]
     errors = errors[np.isfinite(errors)]
     mean = float(errors.mean()) if errors.size else None
+    off = off_markers_and_frames(result)
     checks = {"mean_error": _mean_error_check(mean, what),
+              "off_markers": _off_markers_check({what: (off, int(ok.size))}),
               "failed_frames": _failed_frames_check({what: (int((~ok).sum()), int(ok.size))},
-                                                    {what: getattr(result, "empty_frames", (0, 0))}),
+                                                    {what: getattr(result, "empty_frames", (0, 0))}, {what: off}),
               "settled": _settled_check(result, what),
               "determined": _determined_check({what: (undetermined_counts(result), int(ok.size))})}
     upright = _upright_check(getattr(result, "root_body", None), median_tilt(result), what)
@@ -465,7 +574,7 @@ def calibration_health(summary: dict) -> dict:
     """Verdict on a calibration from its summary (calibration.json's content): the final mean
     marker distance, the change from the uniformly scaled start, the segment factors (band and
     bounds), the starting scale against the height, the polish's convergence, and the IK of every
-    trial (failed frames, coordinates no measured marker determines)."""
+    trial (markers off, failed or off frames, coordinates no measured marker determines)."""
     start, final, same_frames = _history_errors(summary)
     errors = summary.get("final_error") or final_errors(summary.get("ik") or {}, summary.get("iterations") or [])
     trials = {n: r.get("mean_marker_distance_m") for n, r in (summary.get("ik") or {}).items()}
@@ -497,8 +606,11 @@ def calibration_health(summary: dict) -> dict:
     ik = summary.get("ik", {})
     checks.update(_trial_agreement_check(trials, {n: r.get("frames", 0) - r.get("failed_frames", 0) for n, r in ik.items()}))
     if ik:
+        if any("off" in r for r in ik.values()):
+            checks["off_markers"] = _off_markers_check({f"trial {n}": (r.get("off"), r.get("frames", 0)) for n, r in ik.items()})
         checks["failed_frames"] = _failed_frames_check({n: (r.get("failed_frames", 0), r.get("frames", 0)) for n, r in ik.items()},
-                                                        {n: r.get("empty_frames", (0, 0)) for n, r in ik.items()})
+                                                        {n: r.get("empty_frames", (0, 0)) for n, r in ik.items()},
+                                                        {n: r.get("off") for n, r in ik.items()})
         checks["determined"] = _determined_check({f"trial {n}": (r.get("undetermined", {}), r.get("frames", 0)) for n, r in ik.items()})
         lying = {n: r for n, r in ik.items() if r.get("root_tilt_deg") is not None}
         if lying:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_write
-from ..health import calibration_health, final_errors, median_tilt, undetermined_counts
+from ..health import calibration_health, final_errors, median_tilt, off_markers_and_frames, undetermined_counts
 from ..ik import write_ik_outputs
 from ..mesh.lookup import copy_model_meshes
 from ..model.parse import model_element, model_from_tree
@@ -71,7 +71,7 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
                  "mean_marker_distance_m": float(np.nanmean(r.errors[~r.failed])) if (~r.failed).any() else None,
                  "mean_rms_m": float(np.nanmean(r.rms[~r.failed])) if (~r.failed).any() else None,
                  "root_body": r.root_body, "root_tilt_deg": median_tilt(r), "empty_frames": list(r.empty_frames),
-                 "undetermined": undetermined_counts(r), "static": name == result.static}
+                 "undetermined": undetermined_counts(r), "off": off_markers_and_frames(r), "static": name == result.static}
           for name, r in result.ik.items()}
     offsets = {}
     for i, m in enumerate(model.markers):

@@ -4,13 +4,17 @@ top of the report and in calibration.json), never with "converged" and exit 0.""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
+import numpy as np
 import pytest
 
 from osimcal import cli
+from osimcal.ik import inverse_kinematics
 from osimcal.mocap import read_trc, write_trc
+from osimcal.model import load_model
 
 EXIT_BAD_INPUT, EXIT_NOT_TRUSTWORTHY = 2, 3
 
@@ -149,3 +153,79 @@ def test_an_absurd_calibration_among_several_is_flagged_and_left_out_of_the_mean
     kept = [float(rows[name][f"cal{k}_mm"]) for k in (0, 1, 2, 4)]
     assert float(rows[name]["mean_mm"]) == pytest.approx(sum(kept) / 4, rel=1e-6)
     assert float(rows[name]["cal3_mm"]) == pytest.approx(34000.0)
+
+
+@pytest.fixture
+def posed_walk(capsys, shared, tmp_path):
+    """(model, trial) of subject01's scaled gait2392 posed by its OpenSim IK motion (our FK: an
+    analytic trial), 2 mm Gaussian noise; the subject walks 1.4 m in its 211 frames."""
+    model = shared("gait2392", "OutputReference", "subject01_simbody.osim")
+    exact = tmp_path / "exact.trc"
+    assert _run(capsys, "fk", model, shared("gait2392", "OutputReference", "subject01_walk1_ik.mot"), "-o", exact)[0] == 0
+    trial = read_trc(exact)
+    noisy = trial.positions + np.random.default_rng(8).normal(0, 0.002, trial.positions.shape)
+    return model, dataclasses.replace(trial, positions=noisy)
+
+
+def _write(trial, path, change=None):
+    positions = trial.positions.copy()
+    if change:
+        change(positions, list(trial.names))
+    write_trc(path, dataclasses.replace(trial, positions=positions))
+    return path
+
+
+def _freeze(marker, start):
+    def change(x, names):
+        x[start:, names.index(marker)] = x[start, names.index(marker)]
+    return change
+
+
+def _swap(a, b, frames):
+    def change(x, names):
+        i, j = names.index(a), names.index(b)
+        x[frames, i], x[frames, j] = x[frames, j].copy(), x[frames, i].copy()
+    return change
+
+
+def test_a_marker_that_stops_following_the_subject_is_named(capsys, posed_walk, tmp_path):
+    """qa24 F12: a toe marker frozen (stuck, fallen off, a gap filled by holding its last value)
+    from 40 % of the walk drags the foot; the mean marker distance alone stays below 30 mm. IK and
+    calibrate exit 3 naming the marker and its frames; without it (--weight R.Toe.Tip=0) IK passes,
+    as it does on the clean trial."""
+    model, trial = posed_walk
+    clean = _write(trial, tmp_path / "clean.trc")
+    code, out, err = _run(capsys, "ik", model, clean, "-o", tmp_path / "clean.mot")
+    assert code == 0, out + err
+    assert inverse_kinematics(load_model(model), read_trc(clean), quiet=True).health["checks"]["off_markers"]["markers"] == {"IK": {}}
+    stuck = _write(trial, tmp_path / "stuck.trc", _freeze("R.Toe.Tip", 85))
+    code, out, err = _run(capsys, "ik", model, stuck, "-o", tmp_path / "stuck.mot")
+    assert code == EXIT_NOT_TRUSTWORTHY, out + err
+    assert "NOT TRUSTWORTHY" in out + err and "IK: marker R.Toe.Tip is off in" in out + err
+    assert "--weight R.Toe.Tip=0" in out + err
+    code, out, err = _run(capsys, "ik", model, stuck, "-o", tmp_path / "without.mot", "--weight", "R.Toe.Tip=0")
+    assert code == 0, out + err
+    out_dir = tmp_path / "cal"
+    code, out, err = _run(capsys, "calibrate", model, stuck, "--height", 1.80, "--frames", 10, "-o", out_dir)
+    assert code == EXIT_NOT_TRUSTWORTHY, out + err
+    health = json.loads((out_dir / "calibration.json").read_text())["health"]
+    assert any(p.startswith("trial stuck: marker R.Toe.Tip is off in") for p in health["problems"]), health["problems"]
+    assert "R.Toe.Tip" in health["checks"]["off_markers"]["markers"]["trial stuck"]
+
+
+def test_a_short_burst_of_swapped_labels_counts_against_the_failed_frames(capsys, posed_walk, tmp_path):
+    """qa24 F12c: the left and right toe labels swapped in 12 of 211 frames (5.7 %, an auto-labelling
+    flip) are off frames counted with the failed ones (exit 3); in 6 frames (2.8 %) the verdict
+    passes with a caution naming the markers and frames."""
+    model, trial = posed_walk
+    swapped = _write(trial, tmp_path / "swap12.trc", _swap("R.Toe.Tip", "L.Toe.Tip", slice(100, 112)))
+    code, out, err = _run(capsys, "ik", model, swapped, "-o", tmp_path / "swap12.mot")
+    assert code == EXIT_NOT_TRUSTWORTHY, out + err
+    health = inverse_kinematics(load_model(model), read_trc(swapped), quiet=True).health
+    assert health["checks"]["failed_frames"]["off"] == {"IK": 12}, health["checks"]["failed_frames"]
+    assert "IK 0 of 211 and 12 frames off (frames 100-111" in health["checks"]["failed_frames"]["problem"]
+    assert {"R.Toe.Tip", "L.Toe.Tip"} <= set(health["checks"]["off_markers"]["markers"]["IK"])  # and the foot they drag
+    few = _write(trial, tmp_path / "swap6.trc", _swap("R.Toe.Tip", "L.Toe.Tip", slice(100, 106)))
+    health = inverse_kinematics(load_model(model), read_trc(few), quiet=True).health
+    assert health["trustworthy"], health["problems"]
+    assert any("Toe.Tip is off in 6 of 211 frames (frames 100-105)" in c for c in health["cautions"]), health["cautions"]
