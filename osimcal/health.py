@@ -4,7 +4,8 @@ A run that completes is not necessarily a result. The checks below catch what en
 although the model does not describe the subject: a marker error a lab would reject, a
 calibration that ends worse than its uniformly scaled start, segment factors no human has, lengths
 held at their bounds, a final geometric stage stopped by its iteration cap, frames IK could not
-solve, a model the IK laid down (the trial's vertical axis is not the model's). The verdict is plain data:
+solve or fits far off the trial's, a marker that no longer follows the subject, a model the IK
+laid down (the trial's vertical axis is not the model's). The verdict is plain data:
 
     {"trustworthy": bool, "problems": [str, ...], "cautions": [str, ...], "checks": {name: {"ok": bool, ...}}}
 
@@ -159,24 +160,29 @@ def _off_frames_text(found: dict) -> str:
             f"against the trial's typical {1000 * found['typical_rms_m']:.1f} mm; their poses are not the subject's)")
 
 
-MARKER_OFF = (5.0, 0.100)
+MARKER_OFF = (10.0, 0.100)
 """A marker is off in a frame when its error is above this many times the frame's median marker
 error and above this many metres: it no longer follows the subject (stuck, fallen off, a gap filled
 by holding its last value, a label swapped). 100 mm is the calibration's offset box
-(`CalibrationOptions.max_displacement`): no marker sits that far from its model site. Measured
-(osimcal's IK after calibrate, default options): on the shared real and OpenSim-made trials no
-marker error above 100 mm is more than 2.5 times its frame's median (gait10dof18musc static:
-R.Heel 121 mm in frames of 61 mm RMS), and no error above 5 times its frame's median exceeds 62 mm
-(gait2392 subject01 static: R.Acromium 62 mm, 14 times, in every frame; the sample throws: 52 mm);
-a toe marker frozen for 60 % of an OpenSim-made walk: 100-930 mm, 5-35 times the frame median."""
+(`CalibrationOptions.max_displacement`): no marker sits that far from its model site. Measured on
+the shared trials (osimcal ik with the shipped or OpenSim-scaled models: gait2392 subject01_walk1,
+the gait2392_walks, walk3d, tracking10dof, gait10dof18musc, SideStep with the whole-body model, an
+OpenSim-made LaiArnold walk; and the final IK of calibrate on the corpus cases, the sample throws
+and the OpenSim-made truth subjects): an error above 100 mm is at most 6.9 times its frame's median
+(tracking10dof L.Acromium, 110 mm: a planar model cannot follow the arms), an error above 10 times
+the median at most 81 mm (gait2392_walks R.Acromium, 10.3 times, as in every gait2392 walk); the
+only marker off is constraintTest's L.Scapula (350 mm, 34 times, in every frame: its data and model
+markers disagree). Faults in the OpenSim-made walk: a toe marker frozen from 38 % of it, 108-931 mm
+at 30-100 times the median in frames 85-157; toe labels swapped for 10 frames, 102-302 mm at 17-34
+times."""
 FRAME_OFF = (5.0, 0.030)
 """A frame is off when its RMS marker error is above this many times the trial's median frame RMS
-and above this many metres (`REJECT_MEAN_ERROR_M`): its pose is not the subject's. Off frames count
-with the failed ones against `FAILED_FRAMES_LIMIT`. Measured (as for `MARKER_OFF`): on the shared
-trials no frame above 5 times the median exceeds 13 mm RMS (the sample throws, 19 mm at 8.4 times),
-and no frame above 30 mm RMS is more than 1.2 times its trial's median (trials that fit badly
-throughout: gait10dof18musc static 61 mm, constraintTest 56 mm); toe labels swapped for 10 frames of
-an OpenSim-made walk: frames of 30-66 mm RMS against a median of 3 mm."""
+and above this many metres (`REJECT_MEAN_ERROR_M`): its pose is not the subject's. Off frames (and
+frames with a marker off) count with the failed ones against `FAILED_FRAMES_LIMIT`. Measured on the
+trials of `MARKER_OFF`: no frame above 5 times its trial's median exceeds 18.6 mm RMS (the sample's
+throw4 at 8.4 times), no frame above 30 mm is more than 1.27 times its trial's median (trials that fit
+loosely throughout: tracking10dof, gait10dof18musc, constraintTest); toe labels swapped for 10 frames
+of the OpenSim-made walk: frames of 28-66 mm RMS against a median of 3.0 mm."""
 
 
 def _runs(mask) -> list:

@@ -13,7 +13,7 @@ from osimcal.calibration.calibrate import CalibrationOptions
 from osimcal.calibration.output import result_summary, write_calibration
 from osimcal.calibration.run import calibrate
 from osimcal.errors import ConfigError, MocapFormatError, OsimcalWarning
-from osimcal.health import REJECT_MEAN_ERROR_M, calibration_health, ik_health, root_tilt
+from osimcal.health import REJECT_MEAN_ERROR_M, calibration_health, ik_health, off_markers_and_frames, root_tilt
 from osimcal.ik import inverse_kinematics
 from osimcal.mocap import lab_rotation, read_markers, read_trc, write_trc
 from osimcal.model import load_model
@@ -92,6 +92,34 @@ def test_ik_verdict():
     assert not bad["trustworthy"] and "150.0 mm" in bad["problems"][0]
     failed = ik_health(_IK([[0.01, np.nan]] * 10, [False] * 9 + [True]))
     assert [n for n, c in failed["checks"].items() if not c["ok"]] == ["failed_frames"]
+
+
+def test_a_marker_is_off_where_it_is_far_beyond_its_frame_s_others():
+    """100 frames of 10 markers at 5 mm; marker 0 at 150 mm (30 times the median) in frames 2-4 and
+    at 90 mm (below the 100 mm floor) in frame 6; frame 8's markers all at 60 mm (12 times the trial's
+    median RMS); frame 9 failed: 1 failed and 4 off frames, 5 %, pass (a caution); one more fails."""
+    errors = np.full((100, 10), 0.005)
+    errors[2:5, 0], errors[6, 0], errors[8] = 0.150, 0.090, 0.060
+    errors[9] = np.nan
+    failed = np.arange(100) == 9
+    found = off_markers_and_frames(_IK(errors, failed))
+    assert found["markers"] == {"marker 0": {"frames": 3, "span": [2, 4], "error_m": pytest.approx(0.150), "others_m": pytest.approx(0.005)}}
+    assert found["frames"] == 4 and found["spans"] == [[2, 4], [8, 8]] and found["typical_rms_m"] == pytest.approx(0.005)
+    health = ik_health(_IK(errors, failed))
+    assert health["trustworthy"] and "marker 0 is off in 3 of 100 frames (frames 2-4)" in health["checks"]["off_markers"]["caution"]
+    assert "4 frames off (frames 2-4, 8" in health["checks"]["failed_frames"]["caution"]
+    errors[50] = 0.060  # RMS: frames 2-4 47.7 mm, 8 and 50 60 mm
+    health = ik_health(_IK(errors, failed))
+    assert [n for n, c in health["checks"].items() if not c["ok"]] == ["failed_frames"]
+    assert "IK 1 of 100 and 5 frames off (frames 2-4, 8, 50: 52.6 mm RMS" in health["problems"][0]
+    errors[10:13, 0] = 0.150  # marker 0 off in 6 % of the frames
+    assert "IK: marker marker 0 is off in 6 of 100 frames (frames 2-12)" in ik_health(_IK(errors, failed))["problems"][0]
+
+
+def test_no_marker_or_frame_is_off_on_the_shared_walk(shared):
+    model = load_model(shared("gait2392", "OutputReference", "subject01_simbody.osim"))
+    found = off_markers_and_frames(inverse_kinematics(model, shared("gait2392", "subject01_walk1.trc"), quiet=True))
+    assert found["markers"] == {} and found["frames"] == 0, found
 
 
 def test_height_in_cm_or_mm_is_refused():
