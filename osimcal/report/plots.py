@@ -264,11 +264,28 @@ def _joint_panels(model) -> list:
     return panels
 
 
+def _envelope(values: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of the samples (N,) that a line `columns` px wide shows: the first and the last, and
+    the lowest and the highest of each of `columns` runs of consecutive samples (uniform times: a
+    run is at most one pixel column). Every index when there are under 4 samples per column or a
+    sample is not finite."""
+    n = len(values)
+    per = -(-n // max(1, columns))
+    if per < 4 or not np.isfinite(values).all():
+        return np.arange(n)
+    runs = n // per
+    block = values[:runs * per].reshape(runs, per)
+    starts = np.arange(runs) * per
+    return np.unique(np.concatenate([starts + block.argmin(axis=1), starts + block.argmax(axis=1), [0],
+                                     np.arange(runs * per, n), [n - 1]]))
+
+
 class JointAngles:
     """Joint-angle figures of one model, one per trial: coordinates over time grouped by joint, a
     panel per joint (degrees; its translations in mm in a panel of their own), on the trial's own
     time axis. The figure (panels, ticks, legends: most of its cost) is made at the first trial and
-    redrawn with each next trial's data."""
+    redrawn with each next trial's data; a long trial's lines keep each pixel column's lowest and
+    highest sample (`_envelope`: the same picture, for a fraction of the points)."""
 
     def __init__(self, model):
         self.model = model
@@ -283,7 +300,9 @@ class JointAngles:
             self._figure = self._make(times, q)
         fig, lines, axes, suptitle = self._figure
         for line, i, to_unit in lines:
-            line.set_data(times, to_unit(q[:, i]))
+            values = to_unit(q[:, i])
+            keep = _envelope(values, int(line.axes.bbox.width))
+            line.set_data(times[keep], values[keep])
         for ax in axes:
             ax.relim()
             ax.autoscale_view(scalex=False)

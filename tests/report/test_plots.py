@@ -103,3 +103,23 @@ def test_every_figure_of_a_report_is_a_picture_of_its_size(gait_outdir, tmp_path
             assert image.width == round(DPI * (plots._WIDTH + 2 if wide else plots._WIDTH)) and image.height > 2 * DPI, path.name
         pixels = _pixels(path.read_bytes())
         assert float(pixels[..., :3].std()) > 0.05, f"{path.name} is blank"
+
+
+def test_a_long_trial_draws_each_pixel_columns_lowest_and_highest_sample(model, monkeypatch):
+    """A 20000-frame trial: each line keeps a fraction of its samples, exactly samples of the
+    motion, with its lowest and highest and its first and last; the image is the one all the
+    samples give to within 1 % of its pixels."""
+    t, q = _motion(model, 20000, 3)
+    q = q + 0.02 * np.random.default_rng(4).standard_normal(q.shape)  # a jagged line: extremes in every pixel column
+    angles = plots.JointAngles(model)
+    png = angles.png(t, q, "joint angles: long")
+    for line, i, to_unit in angles._figure[1]:
+        x, y = line.get_data()
+        values = to_unit(q[:, i])
+        rows = np.searchsorted(t, x)
+        assert len(x) < len(t) / 4 and np.array_equal(t[rows], x) and np.array_equal(values[rows], y)
+        assert rows[0] == 0 and rows[-1] == len(t) - 1 and y.min() == values.min() and y.max() == values.max()
+    monkeypatch.setattr(plots, "_envelope", lambda values, columns: np.arange(len(values)))
+    every = plots.JointAngles(model).png(t, q, "joint angles: long")
+    differ = np.abs(_pixels(png) - _pixels(every)).max(axis=2) > 0.25
+    assert differ.mean() < 0.01, f"{100 * differ.mean():.2f} % of the pixels differ"
