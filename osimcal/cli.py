@@ -146,7 +146,7 @@ def _check_tracked(weights, model, trial, source: str, need: int = 3) -> None:
 
 def _cmd_fk(args) -> int:
     from .atomic import refuse_overwrite_input
-    from .kinematics.motion import coordinates_from_motion
+    from .kinematics.motion import coordinates_from_motion, held_at_locks
     from .mocap import MarkerTrajectories, read_motion, write_trc
     from .model import load_model
     from .output_folder import check_new_files
@@ -156,7 +156,7 @@ def _cmd_fk(args) -> int:
     if not model.markers:
         raise OsimcalError(f"{args.model}: the model has no markers (attach a marker set with --markers)")
     table = read_motion(args.motion)
-    q = coordinates_from_motion(model, table)
+    q = held_at_locks(model, coordinates_from_motion(model, table), args.motion)
     x = model.marker_positions(q)
     # one row (a static pose) has no rate of its own: 1 Hz, as any would do
     rate = (table.n_rows - 1) / float(table.times[-1] - table.times[0]) if table.n_rows > 1 else 1.0
@@ -171,7 +171,7 @@ def _add_fk(sub) -> None:
     p = _parser(sub, "fk", "marker trajectories of a motion (.mot/.sto) -> .trc (mm)",
                 "osimcal fk gait2392_simbody.osim walk1_ik.mot --markers gait2392_Scale_MarkerSet.xml -o walk1_model.trc")
     p.add_argument("model", help="OpenSim model (.osim)")
-    p.add_argument("motion", help="coordinates (.mot/.sto; degrees or radians as its header says)")
+    p.add_argument("motion", help="coordinates (.mot/.sto; degrees or radians as its header says; locked coordinates are held at their locked values, as OpenSim does)")
     p.add_argument("--markers", help="OpenSim MarkerSet .xml to attach")
     p.add_argument("-o", "--output", required=True, help="output .trc")
     _add_overwrite(p)

@@ -15,7 +15,7 @@ from ..errors import ConfigError, MocapFormatError, OsimcalWarning
 from ..mocap.motion import MotionTable, coordinate_name, write_motion
 from ..validate import nonfinite
 
-__all__ = ["coordinates_from_motion", "write_coordinates"]
+__all__ = ["coordinates_from_motion", "held_at_locks", "write_coordinates"]
 
 
 def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
@@ -53,6 +53,24 @@ def coordinates_from_motion(model, table: MotionTable) -> np.ndarray:
     if unknown:
         shown = ", ".join(unknown[:8]) + (", ..." if len(unknown) > 8 else "")
         warnings.warn(f"motion file columns not in the model are ignored: {shown}", OsimcalWarning, stacklevel=2)
+    return q
+
+
+def held_at_locks(model, q: np.ndarray, source=None) -> np.ndarray:
+    """q (N, n) with the locked coordinates at their locked (default) value, as OpenSim poses a
+    model (its Coordinate.setValue refuses a locked one): warns naming those q moved (`source`
+    the motion it came from). Reading a motion keeps its values; posing the model holds them."""
+    q = np.array(q, dtype=float)
+    moved = []
+    for i, c in enumerate(model.coordinates):
+        off = float(np.abs(q[:, i] - c.default_value).max(initial=0.0)) if c.locked else 0.0
+        if off > 1e-9:
+            unit = {"rotational": " rad", "translational": " m"}.get(c.motion_type, "")
+            moved.append(f"{c.name} (up to {off:.4g}{unit} away)")
+            q[:, i] = c.default_value
+    if moved:
+        warnings.warn(f"{source or 'motion'}: sets locked coordinates {', '.join(moved)}: held at their locked values, "
+                      "as OpenSim does (unlock them in the model to move them)", OsimcalWarning, stacklevel=2)
     return q
 
 

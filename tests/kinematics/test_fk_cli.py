@@ -121,3 +121,38 @@ def test_a_coordinate_spanning_a_turn_may_reach_two_turns_not_more(tmp_path):
         assert q[1, model.coordinate_names.index("pelvis_rotation")] == pytest.approx(3 * np.pi)
         with pytest.raises(MocapFormatError, match=r"turn.mot: coordinate 'pelvis_rotation' reaches 15.71 rad .* at 0.01 s"):
             coordinates_from_motion(model, table(5 * np.pi))
+
+
+def test_locked_coordinates_are_held_as_opensim_holds_them(osim, shared, tmp_path, capsys):
+    """ThoracoscapularShoulderModel locks the thorax's translations, elbow flexion and pronation. A
+    motion that moves every coordinate: OpenSim's Coordinate.setValue refuses the locked ones, so
+    its markers stay where the locked values put them; fk holds them too, and says so (it posed
+    them, up to 5 m from OpenSim's markers, without a word: qa24 F4)."""
+    from osimcal.model import load_model
+
+    path = shared("corpus", "opensim-core", "formats", "ThoracoscapularShoulderModel.osim")
+    model = load_model(path)
+    locked = [c.name for c in model.coordinates if c.locked]
+    assert {"elbow_flexion", "pro_sup"} <= set(locked)
+    rng = np.random.default_rng(4)
+    lo, hi = np.array([c.range for c in model.coordinates]).T
+    q = lo + (hi - lo) * rng.uniform(0.2, 0.8, size=(4, len(model.coordinates)))
+    q[:, [model.coordinate_names.index(n) for n in locked]] += 0.3  # away from the locked values
+    motion = tmp_path / "all.mot"
+    header = f"all\nversion=1\nnRows={len(q)}\nnColumns={q.shape[1] + 1}\ninDegrees=no\nendheader\n"
+    rows = "\n".join("\t".join(f"{v:.10f}" for v in (0.01 * k, *row)) for k, row in enumerate(q))
+    motion.write_text(header + "time\t" + "\t".join(model.coordinate_names) + "\n" + rows + "\n")
+    out = tmp_path / "m.trc"
+    assert main(["fk", str(path), str(motion), "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "sets locked coordinates" in err and all(n in err for n in locked)
+    trc = read_trc(out)
+    theirs = osim.Model(str(path))
+    state = theirs.initSystem()
+    coordinates = theirs.getCoordinateSet()
+    for k, row in enumerate(q):
+        for i, name in enumerate(model.coordinate_names):
+            coordinates.get(name).setValue(state, float(row[i]), False)  # refused for a locked one
+        theirs.realizePosition(state)
+        where = np.array([[theirs.getMarkerSet().get(n).getLocationInGround(state).get(j) for j in range(3)] for n in trc.names])
+        np.testing.assert_allclose(trc.positions[k], where, atol=2e-6)  # the .trc's precision
