@@ -293,8 +293,9 @@ def median_tilt(result) -> float | None:
 
 
 def ik_health(result, what: str = "IK") -> dict:
-    """Verdict on one `IKResult`: its mean marker distance, markers that are off, its failed (or off) frames, whether its frames
-    settled, whether measured markers determine its coordinates and whether the model stands."""
+    """Verdict on one `IKResult`: its mean marker distance, markers that are off, its failed (or off)
+    frames, whether its frames settled, whether measured markers determine its coordinates and
+    whether the model stands."""
     ok = ~np.asarray(result.failed)
     errors = np.asarray(result.errors)[ok]
     errors = errors[np.isfinite(errors)]
