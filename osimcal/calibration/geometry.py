@@ -26,6 +26,7 @@ which `LinearGeometry` evaluates (with its Jacobian) for stage 1 of the calibrat
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,6 +123,35 @@ def marker_map(model, marker) -> np.ndarray:
     return M if np.allclose(M.sum(axis=1), marker.location_in_body, rtol=0, atol=1e-12) else np.diag(marker.location_in_body)
 
 
+@dataclass(frozen=True)
+class ScalingMaps:
+    """A model's scaling rule as matrices (each translation or location once its body is scaled by
+    s (3,) is map @ s): parent (J, 3, 3) and child (J, 3, 3) of each joint's frames in its parent
+    and child body, frames {path: (3, 3)} of the offset frames, markers (M, 3, 3)."""
+
+    parent: np.ndarray
+    child: np.ndarray
+    frames: dict
+    markers: np.ndarray
+
+
+_MAPS = weakref.WeakKeyDictionary()  # a memo: a model is immutable, and its maps follow from it alone
+
+
+def scaling_maps(model) -> ScalingMaps:
+    """The `ScalingMaps` of `model` (`translation_map`, `marker_map`), computed once per model: the
+    calibration's stages rebuild the geometry of one model at new poses hundreds of times."""
+    maps = _MAPS.get(model)
+    if maps is None:
+        joints = model.joints
+        maps = ScalingMaps(np.array([translation_map(model, j.parent_frame, j.X_P_F) for j in joints]).reshape(-1, 3, 3),
+                           np.array([translation_map(model, j.child_frame, j.X_B_M) for j in joints]).reshape(-1, 3, 3),
+                           {path: translation_map(model, path, f.X_B_F) for path, f in model.frames.items()},
+                           np.array([marker_map(model, m) for m in model.markers]).reshape(-1, 3, 3))
+        _MAPS[model] = maps
+    return maps
+
+
 def location_in_frame(X_B_F, in_body) -> np.ndarray:
     """(3,) a point given in a body's frame (m), in its offset frame F (pose X_B_F in the body)."""
     return X_B_F[:3, :3].T @ (np.asarray(in_body) - X_B_F[:3, 3])
@@ -135,23 +165,24 @@ def scaled_model(model, k, d=None):
     """
     k = per_axis(k, len(model.bodies))
     factor = lambda b: np.ones(3) if b == GROUND else k[b]  # noqa: E731
+    maps = scaling_maps(model)
     joints = []
-    for joint in model.joints:
+    for j, joint in enumerate(model.joints):
         X_P_F = np.array(joint.X_P_F)
-        X_P_F[:3, 3] = translation_map(model, joint.parent_frame, X_P_F) @ factor(joint.parent)
+        X_P_F[:3, 3] = maps.parent[j] @ factor(joint.parent)
         X_B_M = np.array(joint.X_B_M)
-        X_B_M[:3, 3] = translation_map(model, joint.child_frame, X_B_M) @ factor(joint.child)
+        X_B_M[:3, 3] = maps.child[j] @ factor(joint.child)
         joints.append(dataclasses.replace(joint, X_P_F=readonly(X_P_F), X_B_M=readonly(X_B_M),
                                           axes=_scaled_translation_axes(joint, factor(joint.parent)),
                                           **_scaled_shape(joint, factor(joint.parent), factor(joint.child))))
     frames = {}
     for path, f in model.frames.items():
-        X, T = np.array(f.X_B_F), translation_map(model, path, f.X_B_F)
+        X, T = np.array(f.X_B_F), maps.frames[path]
         X[:3, 3] = T @ factor(f.body)
         frames[path] = Frame(f.path, f.body, readonly(X), readonly(T * factor(f.body)))
     markers = []
     for i, m in enumerate(model.markers):
-        in_body = marker_map(model, m) @ factor(m.body) + factor(m.body) * (0.0 if d is None else d[i])
+        in_body = maps.markers[i] @ factor(m.body) + factor(m.body) * (0.0 if d is None else d[i])
         location = location_in_frame(frames[m.frame].X_B_F, in_body)
         markers.append(Marker(m.name, m.frame, m.body, readonly(location), readonly(in_body), m.fixed, m.line))
     bodies = tuple(dataclasses.replace(b, mass_center=readonly(factor(i) * b.mass_center)) for i, b in enumerate(model.bodies))
@@ -190,10 +221,11 @@ def linear_geometry(model, q) -> LinearGeometry:
     origin_A = np.zeros((F, B + 1, 3, B, 3))
     origin_0 = np.zeros((F, B + 1, 3))
     coupled = coupled_translations(model)
+    maps = scaling_maps(model)
     for b, joint in enumerate(model.joints):
         P = joint.parent
         R_G_F = R[:, P] @ joint.X_P_F[:3, :3]
-        scaled = R[:, P] @ translation_map(model, joint.parent_frame, joint.X_P_F)  # (F, 3, 3): column a is the piece axis a scales
+        scaled = R[:, P] @ maps.parent[b]  # (F, 3, 3): column a is the piece axis a scales
         unscaled = np.zeros((F, 3))
         for ax in joint.axes:
             if ax.kind != "translation":
@@ -207,7 +239,7 @@ def linear_geometry(model, q) -> LinearGeometry:
                 scaled = scaled + piece[:, :, None] * np.eye(3)[0]  # a coupled translation: by k_parent,x
             else:
                 scaled = scaled + piece[:, :, None] * ax.axis  # scaled by axis . k_parent
-        child_piece = -(R[:, b] @ translation_map(model, joint.child_frame, joint.X_B_M))  # (F, 3, 3)
+        child_piece = -(R[:, b] @ maps.child[b])  # (F, 3, 3)
         if joint.ellipsoid_radii is not None:
             ellipsoid, winging = _shape_pieces(model, b, joint, q, R_G_F, R[:, b])
             scaled = scaled + ellipsoid
@@ -223,10 +255,9 @@ def linear_geometry(model, q) -> LinearGeometry:
         origin_A[:, b, :, b, :] += child_piece
     bodies = np.array([m.body for m in model.markers], dtype=int)
     local = np.array([m.location_in_body for m in model.markers]).reshape(M, 3)
-    maps = np.array([marker_map(model, m) for m in model.markers]).reshape(M, 3, 3)
     A = origin_A[:, bodies].copy()
     A0 = origin_0[:, bodies].copy()
-    own = np.einsum("fmij,mja->fmia", R[:, bodies], maps)  # (F, M, 3, 3): column a is the piece axis a scales
+    own = np.einsum("fmij,mja->fmia", R[:, bodies], maps.markers)  # (F, M, 3, 3): column a is the piece axis a scales
     for m in range(M):
         if bodies[m] != GROUND:
             A[:, m, :, bodies[m], :] += own[:, m]
