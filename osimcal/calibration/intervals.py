@@ -29,7 +29,9 @@ resamples' (`bootstrap_intervals`' `systematic`). So is what the ties assume: a 
 scaled as its parent moves the measured factors beside it (`osimcal.calibration.ties`).
 
 A length that is not measured (it follows another segment's factor, `identifiability`) gets no
-interval. Every interval is the estimate +- 1.96 SD.
+interval. Every interval is the estimate +- 1.96 SD. Each measured length also gets its prior
+share (`prior_share`): how much of its posterior variance the priors hold, near 1 for a length
+the data hardly measure.
 """
 
 from __future__ import annotations
@@ -84,7 +86,7 @@ def prior_share(C, P, row) -> float:
 
 def _table(run, theta, variance_of, status, share_of, mean_of=None):
     """The intervals dict from functions giving each quantity's variance (of a row of the
-    Jacobians), each length's prior share (`share_of` of its row) and each resample mean.""" 
+    Jacobians), each length's prior share (`share_of` of its row) and each resample mean."""
     names, J_length, J_factor = _jacobians(run, theta)
     k, _ = run.geometry_of(theta)
     lengths = segment_lengths(run.model, k)
