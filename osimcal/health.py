@@ -38,6 +38,8 @@ __all__ = [
     "UPRIGHT_TILT_LIMIT_DEG",
     "root_tilt",
     "off_markers_and_frames",
+    "frame_runs",
+    "runs_text",
     "MARKER_OFF",
     "FRAME_OFF",
 ]
@@ -156,7 +158,7 @@ def _failed_frames_check(trials: dict, empty: dict | None = None, off: dict | No
 
 def _off_frames_text(found: dict) -> str:
     """' and N frames off (frames A-B: X mm RMS against Y mm typical)' of an `off_markers_and_frames` dict."""
-    return (f" and {found['frames']} frames off (frames {_spans_text(found['spans'])}: {1000 * found['rms_m']:.1f} mm RMS "
+    return (f" and {found['frames']} frames off (frames {runs_text(found['spans'])}: {1000 * found['rms_m']:.1f} mm RMS "
             f"against the trial's typical {1000 * found['typical_rms_m']:.1f} mm; their poses are not the subject's)")
 
 
@@ -185,7 +187,7 @@ loosely throughout: tracking10dof, gait10dof18musc, constraintTest); toe labels 
 of the OpenSim-made walk: frames of 28-66 mm RMS against a median of 3.0 mm."""
 
 
-def _runs(mask) -> list:
+def frame_runs(mask) -> list:
     """[(first, last)] of the runs of True in mask (N,)."""
     edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=int), 0]))
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
@@ -216,11 +218,12 @@ def off_markers_and_frames(result) -> dict:
                                   "error_m": float(filled[rows, k].mean()), "others_m": float(median[rows].mean())}
     ratio, floor = FRAME_OFF
     frames = off.any(axis=1) | (ok & (rms > max(ratio * typical, floor)))
-    return {"markers": markers, "frames": int(frames.sum()), "spans": [list(r) for r in _runs(frames)],
+    return {"markers": markers, "frames": int(frames.sum()), "spans": [list(r) for r in frame_runs(frames)],
             "rms_m": float(rms[frames].mean()) if frames.any() else None, "typical_rms_m": typical}
 
 
-def _spans_text(spans, limit: int = 4) -> str:
+def runs_text(spans, limit: int = 4) -> str:
+    """'50-99, 120' of [(first, last)] runs of frames (at most `limit`, then '...')."""
     shown = [f"{a}-{b}" if b > a else f"{a}" for a, b in spans[:limit]]
     return ", ".join(shown) + (", ..." if len(spans) > limit else "")
 

@@ -300,13 +300,13 @@ def _length_vectors(model):
     out = []
     q0 = model.default_q
     coupled = coupled_translations(model)
+    maps = scaling_maps(model)
     shaped = any(j.ellipsoid_radii is not None or j.curve_length is not None for j in model.joints)
     state = kinematic_state(model, q0[None]) if shaped else None
     for b, joint in enumerate(model.joints):
         P = joint.parent
         if P == GROUND:
             continue
-        parent_joint = model.joints[model.bodies[P].joint]
         distal = joint.X_P_F[:3, 3] + joint.X_P_F[:3, :3] @ _translation_at(joint, q0, coupled)
         if joint.ellipsoid_radii is not None:  # the child's origin on the ellipsoid (and winged), in the parent's frame
             R_G_P = state.R[:, P]
@@ -315,8 +315,7 @@ def _length_vectors(model):
         if joint.curve_length is not None:  # the end of its bent segment, in the parent's frame
             R_G_P = state.R[:, P]
             distal = distal + R_G_P[0].T @ _arc(joint, R_G_P @ joint.X_P_F[:3, :3], state.R[:, b])[0]
-        frames = translation_map(model, joint.parent_frame, joint.X_P_F) - \
-            translation_map(model, parent_joint.child_frame, parent_joint.X_B_M)
+        frames = maps.parent[b] - maps.child[model.bodies[P].joint]
         V = frames + np.diag(distal - joint.X_P_F[:3, 3])
         out.append((f"{model.bodies[P].name}->{model.bodies[joint.child].name}", P, V))
     return out

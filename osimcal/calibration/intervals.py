@@ -164,17 +164,17 @@ def trial_repeats(run, ik, fitted) -> dict:
     return out
 
 
-def _share_of(precision, problem, theta):
-    """row -> `prior_share` of the posterior inv(precision), the priors of `problem` at theta."""
-    C, P = posterior_covariance(precision), _prior_precision(problem, theta)
+def _share_of(C, P):
+    """row -> `prior_share` of the posterior covariance C and the priors' precision P."""
     return lambda row: prior_share(C, P, row)
 
 
 def posterior_intervals(run, theta, precision, status, problem, covariance=None) -> dict:
     """Intervals from the posterior covariance inv(precision) at the MAP estimate theta of
     `problem`, or from `covariance` (`repeat_covariance`) when given."""
-    C = posterior_covariance(precision) if covariance is None else covariance
-    table = _table(run, theta, lambda row, key: float(row @ C @ row), status, _share_of(precision, problem, theta))
+    posterior = posterior_covariance(precision)
+    C = posterior if covariance is None else covariance
+    table = _table(run, theta, lambda row, key: float(row @ C @ row), status, _share_of(posterior, _prior_precision(problem, theta)))
     return dict(table, method="the posterior" if covariance is None else "the posterior, poses that repeat counted once", resamples=0)
 
 
@@ -217,8 +217,8 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
         samples.append(th)
         report.step("bootstrap", b + 1, run.options.bootstrap)
     samples = np.array(samples)
-    C = posterior_covariance(precision)
-    bias = C @ _prior_precision(final_problem, theta) @ C + (0.0 if systematic is None else systematic)
+    C, P = posterior_covariance(precision), _prior_precision(final_problem, theta)
+    bias = C @ P @ C + (0.0 if systematic is None else systematic)
     values = _resampled_values(run, samples)
     floor = C if covariance is None else covariance
 
@@ -226,8 +226,7 @@ def bootstrap_intervals(run, current, ik, fitted, theta, precision, status, fina
         spread = np.var(values[key], ddof=1) if len(samples) > 1 else 0.0
         return float(max(spread + row @ bias @ row, row @ floor @ row))
 
-    table = _table(run, theta, variance_of, status, _share_of(precision, final_problem, theta),
-                   mean_of=lambda key: float(np.mean(values[key])))
+    table = _table(run, theta, variance_of, status, _share_of(C, P), mean_of=lambda key: float(np.mean(values[key])))
     dynamic = [t for t in blocks if run.trial_names[t] != run.static]
     return dict(table, method="the larger of the posterior (poses that repeat counted once) and the bootstrap + the prior's share", resamples=int(run.options.bootstrap),
                 block_frames={run.trial_names[t]: int(b) for t, b in blocks.items()}, trials_resampled=len(dynamic) > 1)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..atomic import refuse_overwrite_input
 from ..errors import ConfigError, OsimcalWarning
-from ..health import empty_frames_text, root_tilt
+from ..health import empty_frames_text, frame_runs, root_tilt, runs_text
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, check_vertical, read_markers, read_motion, write_motion
 from ..mocap.convert import NOMINAL_HEIGHT_M
@@ -134,9 +134,7 @@ class IKResult:
 
 def _ranges(mask, limit: int = 4) -> str:
     """'50-99, 120' for the frames in mask (at most `limit` runs, then '...')."""
-    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=int), 0]))
-    runs = [f"{a}-{b - 1}" if b - a > 1 else f"{a}" for a, b in zip(edges[::2], edges[1::2])]
-    return ", ".join(runs[:limit]) + (", ..." if len(runs) > limit else "")
+    return runs_text(frame_runs(mask), limit)
 
 
 def _frame_list(times, mask, limit: int = 8) -> str:
