@@ -11,6 +11,9 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("OSIMCAL_SHARED_DATA", REPO.parent / "shared" / "data"))
 sys.path.insert(0, str(REPO))
 
+from tests.truth.opensim_io import opensim as quiet_opensim  # noqa: E402 (the opensim module, quiet)
+from tests.truth.opensim_io import quiet_stdout as silenced_stdout  # noqa: E402 (C-level stdout silenced: OpenSim prints there)
+
 
 def require_data(*parts) -> Path:
     path = DATA.joinpath(*parts)
@@ -27,32 +30,6 @@ def best_of(fn, repeats: int = 3):
         result = fn()
         best = min(best, time.perf_counter() - t)
     return best, result
-
-
-class silenced_stdout:
-    """Silence the C-level standard output (OpenSim's tools print model summaries there)."""
-
-    def __enter__(self):
-        sys.stdout.flush()
-        self._saved = os.dup(1)
-        self._null = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(self._null, 1)
-        return self
-
-    def __exit__(self, *exc):
-        sys.stdout.flush()
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
-        os.close(self._null)
-        return False
-
-
-def quiet_opensim():
-    import opensim
-
-    opensim.Logger.removeFileSink()
-    opensim.Logger.setLevelString("error")
-    return opensim
 
 
 def report(label: str, n: int, ours_s: float, theirs_s: float, unit: str = "frames") -> None:

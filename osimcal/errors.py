@@ -29,6 +29,15 @@ class OsimcalError(Exception):
     """Base class of every error osimcal raises on purpose."""
 
 
+def _locate(error: Exception, path, message: str, line: int | None) -> None:
+    """Give a file error its path, line and message, and the text "PATH:LINE: message"."""
+    error.path = str(path)
+    error.line = line
+    error.message = message
+    where = f"{error.path}:{line}" if line else error.path
+    Exception.__init__(error, f"{where}: {message}")
+
+
 class OsimParseError(OsimcalError, ValueError):
     """A model, marker-set or setup file that cannot be read.
 
@@ -40,11 +49,7 @@ class OsimParseError(OsimcalError, ValueError):
     """
 
     def __init__(self, path, message: str, line: int | None = None):
-        self.path = str(path)
-        self.line = line
-        self.message = message
-        where = f"{self.path}:{line}" if line else self.path
-        super().__init__(f"{where}: {message}")
+        _locate(self, path, message, line)
 
 
 class UnsupportedComponentError(OsimParseError):
@@ -55,11 +60,7 @@ class MocapFormatError(OsimcalError, ValueError):
     """A motion-capture or motion file (.trc, .c3d, .mot, .sto) that cannot be read."""
 
     def __init__(self, path, message: str, line: int | None = None):
-        self.path = str(path)
-        self.line = line
-        self.message = message
-        where = f"{self.path}:{line}" if line else self.path
-        super().__init__(f"{where}: {message}")
+        _locate(self, path, message, line)
 
 
 class ConfigError(OsimcalError, ValueError):
