@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..errors import ConfigError, did_you_mean
 from .calibrate import CalibrationOptions
 from .setup import CalibrationSetup
 
@@ -30,9 +30,11 @@ def models_folder() -> Path:
                       f"{package.parent / 'models'}): reinstall osimcal ('pip install .' from a clone of the repository)")
 
 
-def free_axes(model_file) -> dict | None:
+def free_axes(model_file, marker_names=None) -> dict | None:
     """The uncertain markers and their free axes declared beside a model, as
-    ``<model stem>_free_axes.json`` ({marker: ["x", "z"], ...}); None when there is no such file."""
+    ``<model stem>_free_axes.json`` ({marker: ["x", "z"] or "xz", ...}), each marker checked
+    against `marker_names` when given; None when there is no such file. ConfigError naming the
+    file and the entry otherwise."""
     path = Path(model_file).with_name(Path(model_file).stem + "_free_axes.json")
     if not path.exists():
         return None
@@ -40,7 +42,19 @@ def free_axes(model_file) -> dict | None:
         table = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{path}: cannot read the free-axes table: {exc}") from None
-    return {name: "".join(axes) for name, axes in table.items() if axes}
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: expected an object {{marker: free axes such as [\"x\", \"z\"] or \"xz\"}}")
+    out = {}
+    for name, axes in table.items():
+        if marker_names is not None and name not in marker_names:
+            raise ConfigError(f"{path}: entry '{name}': no marker of that name in the model{did_you_mean(name, marker_names)}")
+        letters = "".join(axes) if isinstance(axes, (str, list)) and all(isinstance(a, str) for a in axes) else None
+        if letters is None or set(letters) - set("xyz"):
+            raise ConfigError(f"{path}: entry '{name}': free axes must be letters of 'xyz' "
+                              f"(\"xz\" or [\"x\", \"z\"]), got {json.dumps(axes)}")
+        if letters:
+            out[name] = letters
+    return out
 
 
 def declared_ties(model_file, body_names=None) -> tuple:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, did_you_mean
 from ..model.types import GROUND
 
 __all__ = ["Parameters", "build_parameters", "mirror_name", "AXES"]
@@ -139,7 +139,7 @@ def build_parameters(model, tracked: list[int], *, uncertain=None, follow_parent
     else:
         unknown = [n for n in uncertain if n not in names]
         if unknown:
-            raise ConfigError(f"uncertain markers not in the model: {', '.join(unknown)}")
+            raise ConfigError("uncertain markers not in the model: " + ", ".join(n + did_you_mean(n, names) for n in unknown))
         chosen = {}
         for name, axes in uncertain.items():
             bad = set(axes) - set(AXES)

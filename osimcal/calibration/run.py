@@ -72,7 +72,7 @@ def _with_model_files(options: CalibrationOptions, model) -> CalibrationOptions:
 
     overrides = []
     if model.path is not None:
-        declared = free_axes(model.path) if options.uncertain is None else None
+        declared = free_axes(model.path, model.marker_names) if options.uncertain is None else None
         if declared is not None:
             options = dataclasses.replace(options, uncertain=declared)
         ties = declared_ties(model.path, model.body_names)

@@ -21,8 +21,10 @@ from ..errors import ConfigError, OsimParseError
 from ..model.parse import document_element
 from ..model.xmlutil import check_known, child, describe, elements, float_of, range_of, text_of
 from ..validate import check_options, check_subject
+from .anthropometry import MODES
 from .calibrate import CalibrationOptions
 from .priors import as_spec
+from .subsets import SUBSET_RULES
 
 __all__ = ["CalibrationSetup", "read_setup", "write_setup", "setup_inputs", "template"]
 
@@ -48,24 +50,25 @@ class CalibrationSetup:
     options: CalibrationOptions = field(default_factory=CalibrationOptions)
 
 
-# (element, CalibrationOptions field, converter to text, converter from text, comment)
+# (element, CalibrationOptions field, kind: a converter from text, a name of `_parse_value`, or the
+# tuple of the allowed words, case-insensitive ("" allowed: the element may be empty), comment)
 _OPTION_FIELDS = [
     ("frames", "frames", int, "Frames in each geometric stage (the paper: 30)."),
-    ("subset", "subset", str, "How the frames are chosen: random | even | diverse (k-means on the marker clouds)."),
+    ("subset", "subset", SUBSET_RULES, "How the frames are chosen: random | even | diverse (k-means on the marker clouds)."),
     ("seed", "seed", int, "Seed of every random choice (results are deterministic for a seed)."),
     ("bootstrap", "bootstrap", int, "Bootstrap resamples for the uncertainty of each length and offset (0: none)."),
     ("factor_bounds", "factor_bounds", "pair", "Bounds of each segment factor, relative to the uniformly scaled model."),
     ("max_displacement", "max_displacement", float, "Safety bound of an uncertain marker's displacement along each free axis (m); the prior holds offsets."),
     ("class_sigma", "class_sigma", "classes", "Prior SD (m) of marker offsets per class, e.g. 'landmark=0.005 tracking=0.03 unclassified=0.015'; empty: the defaults."),
-    ("anthropometry", "anthropometry", str, "Prior on segment lengths given the height (de Leva 1996): off | weak | full."),
-    ("sex", "sex", "optional", "Subject sex for the anthropometric prior: male | female; empty: both."),
+    ("anthropometry", "anthropometry", tuple(MODES), "Prior on segment lengths given the height (de Leva 1996): off | weak | full."),
+    ("sex", "sex", ("male", "female", ""), "Subject sex for the anthropometric prior: male | female; empty: both."),
     ("holdout", "holdout", "bool", "Measure the out-of-sample marker error (the last stage fitted on part of the data)."),
     ("tolerance", "tolerance", float, "Stop when the mean marker distance changes by less than this fraction."),
     ("max_iterations", "max_iterations", int, "At most this many iterations."),
     ("symmetric", "symmetric", "bool", "Left and right segments share one factor."),
     ("follow_parent", "follow_parent", "bool", "Segments without markers of their own follow their parent's factor."),
     ("static_frames", "static_frames", int, "Frames of the static trial used in each geometric stage."),
-    ("static_use", "static_use", str, "Frames of the geometric stage from: static | dynamic | both."),
+    ("static_use", "static_use", ("static", "dynamic", "both"), "Frames of the geometric stage from: static | dynamic | both."),
     ("tied_bodies", "tied", "names", "Bodies forced to follow their parent's factor (besides those in <model>_tied.json)."),
     ("polish_frames", "polish_frames", int, "After convergence, one last geometric stage, poses refined with it, on this many evenly spaced frames (0: none, the paper's loop alone)."),
     ("per_axis", "per_axis", "bool", "One factor per body axis (x, y, z, OpenSim's non-uniform scaling) instead of one per segment."),
@@ -74,6 +77,11 @@ _OPTION_FIELDS = [
 
 
 def _parse_value(kind, text: str, path, element):
+    if isinstance(kind, tuple):  # one of these words
+        if text.lower() not in kind:
+            words = " | ".join(w for w in kind if w) + (" (or empty)" if "" in kind else "")
+            raise OsimParseError(path, f"{describe(element)} must be one of {words}, got '{text}'", element.sourceline)
+        return text.lower() or None
     try:
         if kind == "pair":
             lo, hi = (float(v) for v in text.split())
@@ -87,8 +95,6 @@ def _parse_value(kind, text: str, path, element):
         if kind == "classes":
             pairs = [item.split("=") for item in text.split()]
             return {name: float(value) for name, value in pairs}
-        if kind == "optional":
-            return text or None
         return kind(text)
     except (ValueError, TypeError):
         raise OsimParseError(path, f"{describe(element)}: bad value '{text}'", element.sourceline) from None
@@ -200,7 +206,7 @@ def _text(kind, value) -> str:
         return " ".join(value)
     if kind == "classes":
         return " ".join(f"{k}={v}" for k, v in (value or {}).items())
-    if kind == "optional":
+    if isinstance(kind, tuple):
         return "" if value is None else str(value)
     return str(value)
 

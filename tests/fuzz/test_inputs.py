@@ -5,6 +5,7 @@ from deep inside nor a result computed from garbage."""
 from __future__ import annotations
 
 import re
+import shutil
 import warnings
 
 import numpy as np
@@ -208,6 +209,41 @@ def test_calibration_setup_values_are_checked(tmp_path, tag, value, words):
     path = tmp_path / "setup.xml"
     path.write_text(text)
     _refused(path, words, error=OsimParseError, loader=read_setup)
+
+
+@pytest.mark.parametrize("tag,value", [("subset", "randm"), ("sex", "man"), ("anthropometry", "strong"), ("static_use", "all")])
+def test_calibration_setup_words_name_the_file_and_line(tmp_path, tag, value):
+    """qa27 F4: <subset>Random</subset> and <sex>Male</sex> were refused without the setup's name;
+    a word of a known choice in another case is that word."""
+    from osimcal.calibration.setup import read_setup, template
+
+    text = re.sub(rf"<{tag}>[^<]*</{tag}>", f"<{tag}>{value}</{tag}>", template())
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if f"<{tag}>" in row)
+    path = tmp_path / "setup.xml"
+    path.write_text(text)
+    _refused(path, f"{path}:{line}: <{tag}> must be one of", f"got '{value}'", error=OsimParseError, loader=read_setup)
+    path.write_text(text.replace(f"<{tag}>{value}<", f"<{tag}>{dict(subset='Random', sex='Male', anthropometry='Full', static_use='Static')[tag]}<"))
+    assert getattr(read_setup(path).options, tag) == dict(subset="random", sex="male", anthropometry="full", static_use="static")[tag]
+
+
+@pytest.mark.parametrize("table,words", [({"R.Heel": "xq"}, "entry 'R.Heel': free axes must be letters of 'xyz'"),
+                                         ({"R.Heell": "xy"}, "entry 'R.Heell': no marker of that name in the model (did you mean 'R.Heel'?)"),
+                                         (["R.Heel"], "expected an object")])
+def test_a_free_axes_sidecar_error_names_the_file(shared, tmp_path, table, words):
+    """qa27 F13: a free-axes sidecar's bad entry was refused without the sidecar's name (and a
+    misspelt marker without the closest name)."""
+    import json
+
+    from osimcal.calibration.run import calibrate
+    from osimcal.errors import ConfigError
+
+    model = tmp_path / "leg39.osim"
+    shutil.copy(shared("leg39", "leg39.osim"), model)
+    sidecar = tmp_path / "leg39_free_axes.json"
+    sidecar.write_text(json.dumps(table))
+    with pytest.raises(ConfigError) as info:
+        calibrate(model, [shared("leg39", "leg39_swing_short.trc")], height=1.26, model_height=1.8)
+    assert str(info.value).startswith(f"{sidecar}: ") and words in str(info.value), str(info.value)
 
 
 def test_calibrate_options_are_checked_at_the_door(shared):
