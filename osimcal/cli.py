@@ -246,8 +246,6 @@ def _cmd_ik(args) -> int:
                                                                            ("<output_motion_file>", output)) if v is None) + "; " if setup else ""
         raise OsimcalError(f"{where}ik needs a model, a trial and an output (-o), on the command line or in --setup")
     _check_ik_outputs(args, setup, output, errors)
-    check_new_files([output, errors], overwrite=args.overwrite,
-                    inputs=[model_path, trial_path, args.markers, args.setup, args.tasks])
     start, end = args.start, args.end
     check_time_range(start, end, ("--start", "--end"))
     if setup and setup.time_range and start is None and end is None:
@@ -261,6 +259,8 @@ def _cmd_ik(args) -> int:
         _check_tracked(weights, model, trial, "--weight" if args.weight else f"{task_source}: <IKTaskSet>")
     tasks = task_set.coordinate_tasks if task_set else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
+    check_new_files([output, errors], overwrite=args.overwrite,  # after the inputs' own checks: their errors come first
+                    inputs=[model_path, trial_path, args.markers, args.setup, args.tasks])
     result = inverse_kinematics(model, trial, weights, start=start, end=end, coordinate_tasks=tasks,
                                 coordinate_file=coordinate_file,
                                 progress=_frame_counter(_display(args), "IK"),

@@ -226,7 +226,8 @@ def _build_problem(model, trial, weights, coordinate_tasks, coordinate_values, c
         c = model.coordinates[full_i]
         if task.value_type == "from_file":
             if coordinate_values is None:
-                raise ConfigError(f"coordinate task '{task.name}' takes its value from a coordinate file, but none was given")
+                raise ConfigError(f"{task.where + ': ' if task.where else ''}coordinate task '{task.name}' takes its value "
+                                  "from a coordinate file, but none was given")
             v = coordinate_values[:, full_i]
         else:
             v = np.full(trial.n_frames, c.default_value if task.value_type == "default_value" else task.value)

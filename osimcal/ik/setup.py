@@ -27,6 +27,7 @@ class CoordinateTask:
     weight: float
     value_type: str = "default_value"
     value: float = 0.0
+    where: str = field(default="", compare=False)  # "FILE:LINE" of the task, for errors ("" when not read from a file)
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,10 @@ def tasks_from_element(element, path) -> TaskSet:
         name = task.get("name")
         apply = bool_of(task, "apply", True, path)
         weight = float_of(task, "weight", 1.0, path)
+        if apply and weight < 0:  # OpenSim 4.6 stops: "Illegal marker weight -5" / "Illegal assembly goal weight"
+            line = getattr(child(task, "weight"), "sourceline", task.sourceline)
+            raise OsimParseError(path, f"{describe(task)} has a negative <weight> {weight:g} (OpenSim refuses it too): "
+                                       "give 0 or more, or <apply>false</apply> to leave the task out", line)
         if task.tag == "IKMarkerTask":
             if apply and weight > 0:
                 weights[name] = weight
@@ -89,7 +94,8 @@ def tasks_from_element(element, path) -> TaskSet:
                 value_type = text_of(task, "value_type", "default_value")
                 if value_type not in ("default_value", "manual_value", "from_file"):
                     raise OsimParseError(path, f"{describe(task)} has an unknown value_type '{value_type}'", task.sourceline)
-                coords.append(CoordinateTask(name, weight, value_type, float_of(task, "value", 0.0, path)))
+                coords.append(CoordinateTask(name, weight, value_type, float_of(task, "value", 0.0, path),
+                                             f"{path}:{task.sourceline}"))
         else:
             raise OsimParseError(path, f"unknown IK task type {describe(task)}", task.sourceline)
     return TaskSet(weights, tuple(coords), tuple(disabled))
@@ -152,7 +158,21 @@ def read_ik_setup(path) -> IKSetup:
         results_directory=setup_path(base, text_of(tool, "results_directory")),
         report_marker_locations=bool_of(tool, "report_marker_locations", False, path),
     )
+    _check_from_file(setup)
     return setup
+
+
+def _check_from_file(setup: IKSetup) -> None:
+    """OsimParseError naming the task's line when a from_file coordinate task has no <coordinate_file>."""
+    task = next((t for t in setup.tasks.coordinate_tasks if t.value_type == "from_file"), None)
+    if task is None or setup.coordinate_file is not None:
+        return
+    file, _, line = task.where.rpartition(":")
+    here = file == str(setup.path)
+    raise OsimParseError(setup.path, f"coordinate task '{task.name}'{'' if here else f' ({task.where})'} takes its value "
+                                     "from the coordinate file (<value_type>from_file</value_type>), but the setup names no "
+                                     "<coordinate_file>: name one, or use default_value or manual_value",
+                         int(line) if here and line.isdigit() else None)
 
 
 def setup_file(setup, label: str):

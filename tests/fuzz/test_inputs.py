@@ -186,6 +186,66 @@ def test_ik_setup_values_are_checked(ik_setup, tmp_path, tag, value, words):
     _refused(path, f"<{tag}>", words, error=OsimParseError, loader=read_ik_setup)
 
 
+COORDINATE_TASK = ('<IKCoordinateTask name="r_elbow_flex"><apply>true</apply><weight>1</weight>'
+                   '<value_type>from_file</value_type></IKCoordinateTask>\n      </objects>')
+
+
+def _line(path, text: str) -> int:
+    return next(i for i, row in enumerate(path.read_text().splitlines(), 1) if text in row)
+
+
+def test_ik_setup_negative_weight_is_refused_as_opensim_does(ik_setup, tmp_path, osim, monkeypatch):
+    """qa27 F8: an applied marker task with <weight>-5</weight> was left out silently; OpenSim 4.6
+    stops on it ("Illegal marker weight -5"), and on a coordinate task's ("Illegal assembly goal
+    weight"). An unapplied task's weight is not used, by either."""
+    from osimcal.ik import read_ik_setup
+
+    path = _edited(ik_setup, tmp_path / "setup.xml", r"<weight>[^<]*</weight>", "<weight>-5</weight>")
+    _refused(path, f"{path}:{_line(path, '<weight>-5</weight>')}: ", '<IKMarkerTask name="r_acromion"> has a negative <weight> -5',
+             error=OsimParseError, loader=read_ik_setup)
+    monkeypatch.chdir(tmp_path)  # OpenSim finds the setup's model from the working directory
+    tool = osim.InverseKinematicsTool(str(path))
+    tool.setResultsDir("os")
+    tool.setOutputMotionFileName("os/x.mot")
+    with pytest.raises(RuntimeError):
+        tool.run()
+    coordinate = _edited(ik_setup, tmp_path / "coordinate.xml", "</objects>", COORDINATE_TASK.replace("<weight>1<", "<weight>-2<")
+                         .replace("from_file", "default_value"))
+    _refused(coordinate, f"{coordinate}:", '<IKCoordinateTask name="r_elbow_flex"> has a negative <weight> -2',
+             error=OsimParseError, loader=read_ik_setup)
+    unapplied = _edited(path, tmp_path / "unapplied.xml", r"<apply>[^<]*</apply>", "<apply>false</apply>")
+    assert "r_acromion" in read_ik_setup(unapplied).tasks.disabled_markers
+
+
+def test_ik_setup_from_file_task_without_a_coordinate_file(ik_setup, tmp_path, capsys):
+    """qa27 F8: a from_file coordinate task without <coordinate_file> was refused without the setup's
+    name or line (and only after the check of the outputs)."""
+    from osimcal.ik import read_ik_setup
+
+    path = _edited(ik_setup, tmp_path / "setup.xml", "</objects>", COORDINATE_TASK)
+    message = _refused(path, f"{path}:{_line(path, 'IKCoordinateTask')}: coordinate task 'r_elbow_flex' takes its value from "
+                       "the coordinate file", "names no <coordinate_file>", error=OsimParseError, loader=read_ik_setup)
+    (tmp_path / "arm26_InverseKinematics.mot").write_text("an earlier output")
+    (tmp_path / "arm26_ik_marker_errors.sto").write_text("an earlier output")
+    from osimcal import cli
+
+    assert cli.main(["-q", "ik", "--setup", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "exists already" not in err, err
+
+
+def test_ik_output_check_comes_after_the_inputs_checks(ik_setup, tmp_path, capsys):
+    """qa27 F8: an existing output was named before a setup's own errors: each edit needed a fresh output."""
+    from osimcal import cli
+
+    path = _edited(ik_setup, tmp_path / "setup.xml", r'<IKMarkerTask name="r_acromion">', '<IKMarkerTask name="r_acromium">')
+    (tmp_path / "arm26_InverseKinematics.mot").write_text("an earlier output")
+    assert cli.main(["-q", "ik", "--setup", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "<IKTaskSet> leaves 2 tracked markers" in err and "exists already" not in err, err
+    assert (tmp_path / "arm26_InverseKinematics.mot").read_text() == "an earlier output"
+
+
 def test_ik_setup_inf_where_opensim_allows_it(ik_setup, tmp_path):
     from osimcal.ik import read_ik_setup
 
