@@ -449,7 +449,7 @@ def _cmd_calibrate(args) -> int:
         print(f"osimcal calibrate: no model given, running the default job: {setup.model_file.name} on "
               f"{len(setup.trial_files)} synthetic throws (the shipped sample), height {setup.height:.3f} m, "
               f"Z-up lab, {setup.filter_cutoff:g} Hz filter, {setup.options.bootstrap} bootstrap resamples")
-    inputs = [setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files]
+    inputs = [setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files, args.setup]
     try:
         with claim_output_folder(outdir, overwrite=args.overwrite, inputs=inputs) as staging:
             if args.cross:

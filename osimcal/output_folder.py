@@ -70,8 +70,9 @@ def check_output_folder(folder, *, overwrite: bool = False, inputs=()) -> None:
     previous = [(folder / name).resolve() for name in _previous_run(folder)]
     inside = [str(p) for p in inputs if p is not None and any(_inside(p, entry) for entry in previous)]
     if inside:
-        raise ConfigError(f"--overwrite would delete inputs of this run inside {folder}: {', '.join(inside)}; "
-                          "move them out first or choose another folder with -o")
+        raise ConfigError(f"--overwrite would delete or replace inputs of this run that the previous run wrote into {folder}: "
+                          f"{', '.join(inside)}; an input is never overwritten: write the new run to another folder with -o "
+                          "(a setup read from there keeps its paths, relative to its own folder), or move them out first")
 
 
 def check_new_files(paths, *, overwrite: bool = False, inputs=()) -> None:
@@ -156,9 +157,8 @@ def _keep_others(folder: Path, staging: Path) -> list[str]:
 def claim_output_folder(folder, *, overwrite: bool = False, inputs=()):
     """Context manager: a staging folder for a new run of `folder` (checked by `check_output_folder`),
     put in `folder`'s place when the block succeeds, with what the previous run did not write
-    kept. `inputs` (paths read by the run) must not lie inside a folder being replaced. Setup files
-    read from the old folder are inputs too: read them before (they are in memory when the old
-    folder goes)."""
+    kept. `inputs` (paths read by the run, its setup file too) must not be entries of the previous
+    run (they would be deleted or replaced); files the previous run did not write are kept."""
     folder = Path(folder)
     check_output_folder(folder, overwrite=overwrite, inputs=inputs)
     parent = folder.parent if str(folder.parent) else Path(".")

@@ -151,11 +151,18 @@ def test_a_non_empty_output_folder_needs_overwrite(first_run, tmp_path):
     status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", cwd=project)
     assert status == 2 and f"output folder {out} is not empty" in err and "--overwrite" in err, err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == listing, "nothing touched"
+    # qa27 F9: the setup the previous run wrote is an input of this one: replacing the run would replace it
+    status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", "--overwrite", cwd=project)
+    assert status == 2 and "--overwrite would delete or replace inputs of this run" in err, err
+    assert str(out / "setup_calibrate.xml") in err and "another folder with -o" in err, err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == listing, "nothing touched"
+    setup = project / "setup.xml"  # the same run, from a setup of the user's beside the folder
+    write_setup(read_setup(out / "setup_calibrate.xml"), setup)
     (out / "gone_trial_marker_errors.sto").write_text("old")  # a trial of an older run (no manifest lists it)
     (out / "my_notes.txt").write_text("subject sheet")  # qa21 9: a lab's notes beside the results were deleted
     (out / "compare").mkdir()
     (out / "compare" / "by_hand.csv").write_text("length,mm\n")
-    status, _, err = _calibrate("-q", "--setup", out / "setup_calibrate.xml", "--overwrite", cwd=project)
+    status, _, err = _calibrate("-q", "--setup", setup, "--overwrite", cwd=project)
     assert status == 0, err[-2000:]
     assert not (out / "gone_trial_marker_errors.sto").exists(), "the previous run's files are replaced"
     assert (out / "my_notes.txt").read_text() == "subject sheet" and (out / "compare" / "by_hand.csv").is_file()
