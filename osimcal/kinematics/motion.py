@@ -107,7 +107,9 @@ def _check_angles(model, table: MotionTable, q: np.ndarray) -> None:
     _, c, k = worst
     value = float(q[k, model.coordinate_names.index(c.name)])
     others = f" (and {flagged - 1} other coordinate(s))" if flagged > 1 else ""
-    hint = ("are the values degrees labelled inDegrees=no? Write inDegrees=yes in the header" if not table.in_degrees
+    label = ("labelled inDegrees=no" if "inDegrees" in table.header
+             else "in a header without an inDegrees line (which OpenSim reads as radians)")
+    hint = (f"are the values degrees {label}? Write inDegrees=yes in the header" if not table.in_degrees
             else "no angle reaches that")
     raise MocapFormatError(table.source or "motion",
                            f"coordinate '{c.name}' reaches {value:.4g} rad ({np.degrees(value):.4g} deg) at "

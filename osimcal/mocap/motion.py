@@ -8,13 +8,25 @@ Header forms read
   ``version=3``, ``OpenSimVersion=...``, ``endheader``.
 
 Any ``key=value`` line before ``endheader`` lands in ``MotionTable.header``; other lines are
-ignored. Without an ``inDegrees`` line the values are taken to be in degrees, as OpenSim's
-``Storage`` assumes ("assuming rotations in Degrees"). Column names are kept as written (bare
-``hip_flexion_r`` or ``/jointset/hip_r/hip_flexion_r/value``); `coordinate_name` maps the latter.
+ignored. Column names are kept as written (bare ``hip_flexion_r`` or
+``/jointset/hip_r/hip_flexion_r/value``); `coordinate_name` maps the latter.
+
+Degrees or radians: as OpenSim 4.6's ``Storage`` (``Storage::parseHeaders`` and its constructor;
+the GUI, AnalyzeTool and the IK coordinate file read motions with it). Its header key is the text
+before the first space, tab or '='. ``inDegrees`` (case-sensitive) with ``yes`` or ``y`` (any case)
+means degrees, any other value radians; without it a file is in radians, except that a ``.mot``
+with no ``version`` line (or ``version=0``: SIMM) is in degrees. One deliberate difference: Storage
+reads such a SIMM ``.mot`` as degrees even when its header says ``inDegrees=no``; here the header
+is believed (as OpenSim's TimeSeriesTable tools do), with a warning. A warning also says when
+OpenSim's TimeSeriesTable readers (degrees only for ``inDegrees=yes`` exactly) would disagree, when
+a key of another case (``indegrees``) is ignored, and when a ``.mot`` without ``inDegrees`` is read
+as radians.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import warnings
 from dataclasses import dataclass, field
 
@@ -51,7 +63,7 @@ class MotionTable:
     times : (N,) seconds.
     columns : C column names as written in the file (time excluded).
     values : (N, C) float64, in the file's units (degrees for rotations when `in_degrees`).
-    in_degrees : the file's inDegrees flag.
+    in_degrees : rotations in degrees, as OpenSim 4.6's Storage reads the header (module docstring).
     name : the first header line ('' for 4.x STOFileAdapter files, which have none).
     header : every ``key=value`` header line, values as strings.
     source : the file read ('' when built in memory).
@@ -97,24 +109,80 @@ def _split(line: str) -> list[str]:
     return line.split()
 
 
-def _parse_degrees(value: str | None, path, line) -> bool:
-    if value is None:
-        return True
-    flag = value.strip().lower()
-    if flag in ("yes", "true", "1"):
-        return True
-    if flag in ("no", "false", "0"):
-        return False
-    raise MocapFormatError(path, f"inDegrees={value!r}: expected yes or no", line)
+def _storage_field(line: str) -> tuple[str, str]:
+    """(key, rest) of a stripped header line, split as OpenSim's Storage::parseHeaders splits it."""
+    key, rest = re.match(r"([^ \t=]*)[ \t=]*(.*)", line).groups()
+    return key, rest
+
+
+def _version(rest: str) -> int:
+    """C atoi of `rest`, as Storage reads ``version=``: leading digits, 0 without any."""
+    digits = re.match(r"[+-]?\d+", rest.strip())
+    return int(digits.group()) if digits else 0
+
+
+def _degree_lines(lines, path):
+    """(version, inDegrees value or None, its line, (line, text) of a key of another case or None,
+    True when an exact ``inDegrees=yes`` line is there) of header `lines`, read as Storage reads them."""
+    version, flag, where, ignored, exact = 0, None, None, None, False
+    for n, line in lines:
+        key, rest = _storage_field(line)
+        if key == "version":
+            version = _version(rest)
+        elif key == "inDegrees":
+            flag, where = rest, n
+            if flag.lower() not in ("yes", "y", "no", "n", "true", "false", "1", "0"):
+                raise MocapFormatError(path, f"inDegrees={flag!r}: expected yes or no (OpenSim would read radians)", n)
+        elif key == "Angles" and version == 0 and line in ("Angles are in degrees.", "Angles are in radians."):
+            flag, where = ("yes" if line.endswith("degrees.") else "no"), n
+        elif key.lower() == "indegrees":
+            ignored = (n, line)
+        raw_key, sep, value = line.partition("=")
+        if sep and raw_key == "inDegrees":
+            exact = value.strip() == "yes"  # what STOFileAdapter + TimeSeriesTable tools take as degrees
+    return version, flag, where, ignored, exact
+
+
+def _in_degrees(lines, path) -> bool:
+    """The degrees flag of header `lines` [(line number, stripped text)] (see the module docstring);
+    warns where OpenSim's readers disagree or ignore a line."""
+    version, flag, where, ignored, exact = _degree_lines(lines, path)
+    mot = ".mot" in os.path.basename(str(path)).lower()
+    simm = version < 1 and mot
+    said = flag is not None and flag.lower() in ("yes", "y")
+    degrees = said if flag is not None else simm
+    notes = [] if ignored is None else [f"line {ignored[0]} {ignored[1]!r} is ignored, as OpenSim ignores it (its "
+                                        "key is 'inDegrees', case-sensitive)"]
+    if flag is None and simm:
+        notes.append("no inDegrees line: degrees, as OpenSim's Storage reads a .mot without a version line (SIMM); "
+                     "OpenSim's TimeSeriesTable tools (TableProcessor, Moco) would read radians")
+    elif flag is None and mot:
+        notes.append("no inDegrees line: radians, as OpenSim reads a .mot with a version line")
+    elif said and not exact:
+        notes.append(f"line {where}: degrees, as OpenSim's Storage reads it; OpenSim's TimeSeriesTable tools "
+                     "(TableProcessor, Moco) would read radians: they need the exact line inDegrees=yes")
+    elif flag is not None and not said:
+        if flag not in ("no", "yes"):
+            notes.append(f"line {where} inDegrees={flag}: radians, as OpenSim reads any value but yes or y")
+        if simm:
+            notes.append(f"line {where} says radians, as read here and by OpenSim's TimeSeriesTable tools, but "
+                         "OpenSim's Storage (GUI, AnalyzeTool, IK coordinate file) reads a .mot without a version "
+                         "line as degrees whatever it says: add version=1 to the header")
+    if notes:
+        warnings.warn(f"{path}: {'; '.join(notes)}. Write inDegrees=yes or inDegrees=no (after version=1) for "
+                      "every reader to agree", OsimcalWarning, stacklevel=3)
+    return degrees
 
 
 def _read_header(handle, path):
-    """(name, {key: value}, {key: line number}, line number of 'endheader')."""
-    name, header, where = "", {}, {}
+    """(name, {key: value}, {key: line number}, [(line number, stripped line)], line number of 'endheader')."""
+    name, header, where, lines = "", {}, {}, []
     for lineno, raw in enumerate(handle, start=1):
         line = raw.strip()
         if line.lower() == "endheader":
-            return name, header, where, lineno
+            return name, header, where, lines, lineno
+        if line:
+            lines.append((lineno, line))
         if "\x00" in raw:
             raise MocapFormatError(path, "binary content: not a .mot/.sto text file", lineno)
         key, sep, value = line.partition("=")
@@ -129,7 +197,7 @@ def _read_header(handle, path):
 def read_motion(path) -> MotionTable:
     """Read a .mot or .sto file (tab- or whitespace-separated). MocapFormatError names file and line."""
     with open(path, encoding="utf-8", errors="replace") as handle:
-        name, header, where, end = _read_header(handle, path)
+        name, header, where, lines, end = _read_header(handle, path)
         lineno, columns = end, None
         for lineno, raw in enumerate(handle, start=end + 1):
             if raw.strip():
@@ -174,7 +242,7 @@ def read_motion(path) -> MotionTable:
     if n_rows is not None and n_rows.strip().isdigit() and int(n_rows) != len(rows):
         warnings.warn(f"{path}:{where['nRows']}: the header says nRows={n_rows} but the file has {len(rows)} "
                       "data rows (truncated?); using the data rows", OsimcalWarning, stacklevel=2)
-    in_degrees = _parse_degrees(header.get("inDegrees"), path, where.get("inDegrees"))
+    in_degrees = _in_degrees(lines, path)
     _check_numbers(data, columns, numbers, path)
     return MotionTable(data[:, 0], tuple(columns[1:]), data[:, 1:], in_degrees, name, header, str(path), columns_line)
 

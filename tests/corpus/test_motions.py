@@ -1,5 +1,6 @@
 """Every .mot and .sto of ../shared/data and the corpus reads as OpenSim 4.6's STOFileAdapter
-(TimeSeriesTable) reads it: the same columns, times and values."""
+(TimeSeriesTable) reads it: the same columns, times and values; degrees or radians as its Storage
+reads them."""
 
 from __future__ import annotations
 
@@ -26,3 +27,4 @@ def test_motion_reads_as_opensim_reads_it(osim, name):
     assert ours.columns == tuple(theirs.getColumnLabels())
     np.testing.assert_array_equal(ours.times, np.array(theirs.getIndependentColumn()))
     np.testing.assert_array_equal(ours.values, theirs.getMatrix().to_numpy())
+    assert ours.in_degrees == osim.Storage(str(path)).isInDegrees()

@@ -92,6 +92,14 @@ def test_degrees_labelled_radians_are_refused_not_posed_km_away(shared, tmp_path
     assert main(["fk", str(shared(*LAI)), str(tmp_path / "walk_rad.mot"), "-o", str(tmp_path / "rad.trc")]) == 0
     np.testing.assert_allclose(read_trc(tmp_path / "rad.trc").positions[:, :5],
                                _fk_positions(shared(*LAI), shared(*WALK), tmp_path)[:, :5], atol=1e-6)
+    # the same radians under an OpenSim 4.x header without an inDegrees line (STOFileAdapter's for a
+    # table without that metadata): radians, as OpenSim reads it (qa27r R1: read as degrees, 526 mm off)
+    text = (tmp_path / "walk_rad.mot").read_text()
+    rows = text[text.index("endheader\n") + len("endheader\n"):]
+    (tmp_path / "walk_rad_4x.sto").write_text("version=3\nOpenSimVersion=4.6\nDataType=double\nendheader\n" + rows)
+    assert main(["fk", str(shared(*LAI)), str(tmp_path / "walk_rad_4x.sto"), "-o", str(tmp_path / "rad4x.trc")]) == 0
+    np.testing.assert_allclose(read_trc(tmp_path / "rad4x.trc").positions, read_trc(tmp_path / "rad.trc").positions,
+                               atol=1e-9)
 
 
 def _fk_positions(model, motion, tmp_path):

@@ -19,11 +19,12 @@ time\ta\tb
 
 
 def test_reads_gait2392_reference_ik(shared):
-    m = read_motion(shared("gait2392", "OutputReference", "subject01_walk1_ik.mot"))
+    with pytest.warns(OsimcalWarning, match="no inDegrees line: degrees, as OpenSim's Storage reads a .mot without"):
+        m = read_motion(shared("gait2392", "OutputReference", "subject01_walk1_ik.mot"))
     assert m.name == "first trial"
     assert m.values.shape == (211, 164) and m.n_rows == 211
     assert m.columns[:4] == ("pelvis_tx", "pelvis_ty", "pelvis_tz", "pelvis_tilt")
-    assert m.in_degrees  # no inDegrees line: degrees assumed, as OpenSim's Storage does
+    assert m.in_degrees  # SIMM-era .mot (no version, no inDegrees line): degrees, as OpenSim's Storage reads it
     assert m.header == {"nRows": "211", "nColumns": "165"}
     assert m.times[0] == 0.5 and m.times[-1] == pytest.approx(4.0)
     assert m.column("pelvis_tilt")[0] == pytest.approx(4.83227998552137540000)
@@ -149,3 +150,60 @@ def test_write_motion_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="not a key=value line"):
         write_motion(path, [0], ["a"], [[1]], in_degrees=False, extra_header={"bad key": 1})
     assert not path.exists()
+
+
+# Header forms x inDegrees lines x extensions, each read by OpenSim 4.6's Storage (GUI, AnalyzeTool, IK
+# coordinate file) and by osimcal: the same degrees flag, except where Storage overrides an explicit
+# radians line of a SIMM .mot (no version line), where osimcal believes the line (as TimeSeriesTable does).
+FORMS = {"simm": ["walk", "nRows=2", "nColumns=3"], "v0": ["walk", "version=0", "nRows=2", "nColumns=3"],
+         "v1": ["walk", "version=1", "nRows=2", "nColumns=3"],
+         "4x": ["version=3", "OpenSimVersion=4.6", "DataType=double"]}
+FLAGS = {"none": [], "yes": ["inDegrees=yes"], "no": ["inDegrees=no"], "Yes": ["inDegrees=Yes"], "y": ["inDegrees=y"],
+         "true": ["inDegrees=true"], "1": ["inDegrees=1"], "lower_no": ["indegrees=no"],
+         "lower_yes": ["indegrees=yes"], "spaced": ["inDegrees = yes"], "angles": ["Angles are in degrees."],
+         "angles_rad": ["Angles are in radians."]}
+
+
+@pytest.mark.parametrize("ext", [".mot", ".sto"])
+@pytest.mark.parametrize("flag", FLAGS)
+@pytest.mark.parametrize("form", FORMS)
+def test_degrees_flag_is_read_as_opensim_storage_reads_it(osim, tmp_path, form, flag, ext):
+    import warnings
+
+    path = tmp_path / f"{form}_{flag}{ext}"
+    path.write_text("\n".join(FORMS[form] + FLAGS[flag] + ["endheader", BODY]))
+    storage = osim.Storage(str(path)).isInDegrees()
+    table = osim.TimeSeriesTable(str(path))
+    exact_yes = table.hasTableMetaDataKey("inDegrees") and table.getTableMetaDataAsString("inDegrees") == "yes"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ours = read_motion(path).in_degrees
+    said = [str(w.message) for w in caught if issubclass(w.category, OsimcalWarning)]
+    simm_radians = form in ("simm", "v0") and ext == ".mot" and flag in ("no", "true", "1", "angles_rad")
+    if simm_radians:  # Storage: degrees whatever the line says; TimeSeriesTable and osimcal: radians
+        assert storage and not ours and not exact_yes
+        assert any("add version=1 to the header" in m for m in said)
+    else:
+        assert ours == storage
+    if storage != exact_yes or flag.startswith("lower") or flag in ("true", "1"):
+        assert said, "OpenSim's readers disagree or the line is odd: a warning must say so"
+    if flag.startswith("lower"):
+        assert any("is ignored, as OpenSim ignores it" in m for m in said)
+    if flag in ("yes", "no") and not simm_radians:
+        assert not said
+
+
+def test_a_4x_sto_without_indegrees_is_radians_as_opensim_writes_it(osim, tmp_path):
+    """STOFileAdapter writes no inDegrees line for a table without that metadata: the values are
+    radians (OpenSim reads them so); osimcal read them as degrees before (qa27r R1)."""
+    table = osim.TimeSeriesTable()
+    table.setColumnLabels(["pelvis_tilt", "knee_angle_r"])
+    for i in range(3):
+        table.appendRow(0.01 * i, osim.RowVector([0.213, -0.5 * i]))
+    path = tmp_path / "q.sto"
+    osim.STOFileAdapter().write(table, str(path))
+    assert "inDegrees" not in path.read_text()
+    assert osim.Storage(str(path)).isInDegrees() is False
+    m = read_motion(path)
+    assert m.in_degrees is False and m.header["version"] == "3"
+    np.testing.assert_allclose(m.column("pelvis_tilt"), 0.213)
