@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import ConfigError, OsimcalWarning
-from ..mocap import check_vertical, lowpass, read_markers
+from ..mocap import check_vertical, lowpass, read_markers, sampled_runs
 from ..mocap.convert import NOMINAL_HEIGHT_M
 from ..model import load_model
 from ..health import empty_frames_text
@@ -58,7 +58,9 @@ def prepare_trial(source, *, rotate, filter_hz, time_range=None):
         trial = trial.between(*time_range)
     trial = trial.without_empty_ends()  # frames without any marker at its ends: not part of the trial
     if filter_hz:
-        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz, source=trial.source),
+        runs = sampled_runs(trial.times, trial.rate, trial.source)
+        trial = dataclasses.replace(trial, positions=lowpass(trial.positions, trial.rate, filter_hz, source=trial.source,
+                                                             runs=runs),
                                     metadata=dict(trial.metadata, filter_hz=filter_hz))
     return trial
 

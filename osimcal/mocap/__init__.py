@@ -18,7 +18,7 @@ from .trajectories import MarkerTrajectories, check_vertical, lab_rotation, stri
 from .trc import iter_trc_chunks, read_trc, write_trc
 
 _ON_USE = {"read_c3d": "c3d", "convert_trial": "convert", "fill_gaps": "filtering", "lowpass": "filtering",
-           "MarkerMatch": "matching", "apply_match": "matching", "match_markers": "matching", "read_mapping": "matching"}
+           "sampled_runs": "filtering", "MarkerMatch": "matching", "apply_match": "matching", "match_markers": "matching", "read_mapping": "matching"}
 """Imported on first use: the C3D reader's sandbox (multiprocessing) and the rest are not needed
 to read a .trc, and a short IK run should not pay for them."""
 
@@ -40,6 +40,7 @@ __all__ = [
     "write_motion",
     "coordinate_name",
     "lowpass",
+    "sampled_runs",
     "fill_gaps",
     "match_markers",
     "apply_match",

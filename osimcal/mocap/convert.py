@@ -19,7 +19,7 @@ from ..atomic import atomic_write, refuse_overwrite_input
 from ..errors import ConfigError, MocapFormatError
 from .c3d import read_c3d
 from .filtering import fill_gaps as _fill_gaps
-from .filtering import lowpass
+from .filtering import lowpass, sampled_runs
 from .matching import match_markers, read_mapping, resolve_labels
 from .trajectories import MarkerTrajectories, check_vertical, lab_rotation
 from .trc import DEFAULT_CHUNK, TrcWriter, count_trc_frames, iter_trc_chunks, read_trc_arrays
@@ -95,7 +95,7 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
             raise MocapFormatError(input, f"every point is unlabelled ({', '.join(dropped)}): nothing to write "
                                           "(--keep-unlabelled writes them)")
     names = _output_names(names, mapping, str(input))
-    gaps_filled = 0
+    gaps_filled, runs = 0, sampled_runs(times, rate, str(input)) if filter_hz else None
     for m in range(positions.shape[1]):  # one marker at a time: bounded extra memory
         xyz = positions[:, m, :] @ R.T
         if max_gap:
@@ -103,7 +103,7 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
             xyz = _fill_gaps(xyz, times, max_gap)
             gaps_filled += int(before - np.isnan(xyz[:, 0]).sum())
         if filter_hz:
-            xyz = lowpass(xyz, rate, filter_hz, source=str(input))
+            xyz = lowpass(xyz, rate, filter_hz, source=str(input), runs=runs)
         positions[:, m, :] = xyz
     view = MarkerTrajectories(times, names, positions, rate, str(input), dict(meta, lab_rotation=R.tolist()))
     check_vertical(view, NOMINAL_HEIGHT_M)

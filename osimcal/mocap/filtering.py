@@ -5,15 +5,22 @@ Arrays have time on axis 0: (N,), (N, K) or (N, M, 3); every other index is a se
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, OsimcalWarning
 
-__all__ = ["lowpass", "fill_gaps", "butterworth_sos", "valid_runs"]
+__all__ = ["lowpass", "fill_gaps", "butterworth_sos", "valid_runs", "sampled_runs"]
 
 
 MIN_RELATIVE_CUTOFF = 1e-3
 """Lowest cut-off as a fraction of the Nyquist frequency: below it the filter design is singular."""
+
+
+HOLE_PERIODS = 1.5
+"""A step of the time column longer than this many sample periods is a hole (rows missing): the
+samples either side of it are two signals, not one evenly sampled signal."""
 
 
 def butterworth_sos(rate: float, cutoff_hz: float, order: int = 4, source: str | None = None) -> np.ndarray:
@@ -39,8 +46,24 @@ def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
+def sampled_runs(times, rate: float, source: str | None = None) -> list[tuple[int, int]]:
+    """[(start, stop)] (stop exclusive) of the evenly sampled runs of `times` (N,) s at `rate` Hz:
+    split at each step longer than `HOLE_PERIODS` periods, with a warning naming `source` and the
+    times either side of each hole (at most 3 listed)."""
+    t = np.asarray(times, dtype=np.float64)
+    holes = np.flatnonzero(np.diff(t) > HOLE_PERIODS / rate) + 1
+    if holes.size:
+        shown = ", ".join(f"{t[i - 1]:.6g} -> {t[i]:.6g} s ({round((t[i] - t[i - 1]) * rate) - 1} frames)"
+                          for i in holes[:3]) + (", ..." if holes.size > 3 else "")
+        warnings.warn(f"{source or 'trial'}: the time column jumps {shown} at {rate:g} Hz: rows are missing there, "
+                      f"so each of the {holes.size + 1} evenly sampled runs is filtered on its own", OsimcalWarning,
+                      stacklevel=2)
+    edges = [0, *holes.tolist(), len(t)]
+    return list(zip(edges[:-1], edges[1:]))
+
+
 def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen: int | None = None,
-            source: str | None = None) -> np.ndarray:
+            source: str | None = None, runs=None) -> np.ndarray:
     """Zero-lag Butterworth low-pass along axis 0, each signal separately, gaps kept.
 
     Parameters
@@ -57,6 +80,8 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
         at 200 Hz, 6 Hz cut-off: 0.2 % of the amplitude, against 18 % with 12 samples).
         ``padlen=3 * order`` reproduces MATLAB's ``filtfilt`` default, hence CusToM's filtering.
     source : the trial (file) the signals come from, named in the errors of a bad cut-off.
+    runs : [(start, stop)] of the evenly sampled runs of the rows (`sampled_runs` of the trial's
+        times), each filtered on its own; default: all rows are one run.
 
     Returns
     -------
@@ -69,11 +94,19 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
     length - 1 (edges then less accurate); runs of 1 or 2 samples are returned unchanged.
     """
     x = np.asarray(positions, dtype=np.float64)
-    from scipy.signal import sosfiltfilt
-
     sos = butterworth_sos(rate, cutoff_hz, order, source)
     padlen = int(np.ceil(3 * rate / cutoff_hz)) if padlen is None else int(padlen)
     flat = x.reshape(x.shape[0], -1)
+    out = np.array(flat, dtype=np.float64, copy=True)
+    for start, stop in runs or [(0, flat.shape[0])]:
+        out[start:stop] = _filtered(flat[start:stop], sos, padlen)
+    return out.reshape(x.shape)
+
+
+def _filtered(flat, sos, padlen: int) -> np.ndarray:
+    """`flat` (N, K) filtered forward and backward, each column's runs of valid samples on their own."""
+    from scipy.signal import sosfiltfilt
+
     out = np.array(flat, dtype=np.float64, copy=True)
     nan = np.isnan(flat)
     complete = ~nan.any(axis=0)
@@ -85,7 +118,7 @@ def lowpass(positions, rate: float, cutoff_hz: float, order: int = 4, *, padlen:
             n = stop - start
             if n > 2:
                 out[start:stop, k] = sosfiltfilt(sos, flat[start:stop, k], padtype="odd", padlen=min(padlen, n - 1))
-    return out.reshape(x.shape)
+    return out
 
 
 def fill_gaps(positions, times, max_gap_frames: int) -> np.ndarray:

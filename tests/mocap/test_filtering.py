@@ -1,9 +1,11 @@
+import warnings
+
 import numpy as np
 import pytest
 from scipy.signal import butter, filtfilt, sosfreqz
 
-from osimcal.errors import ConfigError
-from osimcal.mocap.filtering import butterworth_sos, fill_gaps, lowpass, valid_runs
+from osimcal.errors import ConfigError, OsimcalWarning
+from osimcal.mocap.filtering import butterworth_sos, fill_gaps, lowpass, sampled_runs, valid_runs
 
 RATE = 200.0
 T = np.arange(2000) / RATE  # 10 s
@@ -115,3 +117,48 @@ def test_fill_gaps_recovers_a_smooth_signal_and_keeps_long_and_edge_gaps():
 def test_valid_runs():
     assert valid_runs(np.array([1, 1, 0, 1, 0, 0, 1], dtype=bool)) == [(0, 2), (3, 4), (6, 7)]
     assert valid_runs(np.zeros(3, dtype=bool)) == []
+
+
+def _hole_trial(path):
+    """A 60 Hz trial of 2 markers on 0.7 Hz sines (100 mm), rows 60-119 of 180 removed: the time
+    column jumps 0.983 -> 2 s and the markers by ~150 mm (qa27 F11). Returns (path, times, truth in m)."""
+    from tests.mocap.helpers import trc_text
+
+    keep = np.r_[0:60, 120:180]
+    t = np.arange(180)[keep] / 60.0
+    wave = 100.0 * np.sin(2 * np.pi * 0.7 * t)
+    truth = np.stack([np.column_stack([500 + wave, 1000 + 0.5 * wave, 200 - wave]),
+                      np.column_stack([800 - wave, 900 + wave, 300 + 0.2 * wave])], axis=1)  # (N, 2, 3) mm
+    rows = ["\t".join([str(i + 1), f"{ti:.6f}", *(f"{v:.6f}" for v in truth[i].ravel())]) for i, ti in enumerate(t)]
+    path.write_text(trc_text(["A", "B"], rows, rate=60))
+    return path, t, truth / 1000.0
+
+
+def test_sampled_runs_split_at_a_hole_in_the_time_column_and_say_where():
+    t = np.r_[np.arange(60), np.arange(120, 180)] / 60.0
+    with pytest.warns(OsimcalWarning, match=r"walk.trc: the time column jumps 0.983333 -> 2 s \(60 frames\) at 60 Hz"):
+        assert sampled_runs(t, 60.0, "walk.trc") == [(0, 60), (60, 120)]
+    jittered = np.arange(100) / 60.0 + np.random.default_rng(1).uniform(-0.002, 0.002, 100)  # +-0.12 period
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert sampled_runs(jittered, 60.0) == [(0, 100)]
+
+
+def test_filter_does_not_run_across_a_hole_in_the_time_column(tmp_path):
+    """convert --filter and calibrate --filter (prepare_trial) filter each side of the hole on its own:
+    the markers stay within 1 mm of their smooth truth (qa27 F11: moved up to 275 mm by the filter
+    running across the hole as if it were one 1/60 s step)."""
+    from osimcal.calibration.run import prepare_trial
+    from osimcal.mocap import convert_trial, read_trc
+
+    path, t, truth = _hole_trial(tmp_path / "hole.trc")
+    with pytest.warns(OsimcalWarning, match=r"hole.trc: the time column jumps 0.983333 -> 2 s \(60 frames\)"):
+        convert_trial(path, tmp_path / "f.trc", filter_hz=6.0)
+    out = read_trc(tmp_path / "f.trc")
+    np.testing.assert_allclose(out.times, t, atol=1e-6)
+    assert np.abs(out.positions - truth).max() < 1e-3
+    with pytest.warns(OsimcalWarning, match="each of the 2 evenly sampled runs is filtered on its own"):
+        trial = prepare_trial(path, rotate=None, filter_hz=6.0)
+    assert np.abs(trial.positions - truth).max() < 1e-3
+    across = lowpass(truth, 60.0, 6.0)  # what both did before: the two sides smeared into each other
+    assert np.abs(across - truth).max() > 0.02
