@@ -209,6 +209,10 @@ class Run:
         self.factor_prior, self.anthropometry = length_prior(self.model, params, self.k_base, self.height,
                                                              self.options.anthropometry, self.options.sex)
 
+    def factor_axes(self) -> int:
+        """3 when each segment's three axis factors are held together by the isotropy prior, else 1."""
+        return 3 if self.params.per_axis and self.options.isotropy else 1
+
     def factor_priors(self):
         """The FactorPrior rows of the lengths and, for per-axis factors, of the isotropy (or None)."""
         iso = isotropy_prior(self.params.n_factors, self.options.isotropy) if self.params.per_axis and self.options.isotropy else None
@@ -354,7 +358,7 @@ def calibrate_trials(model, trials: dict, *, static: str | None = None, uniform_
     final_problem = run.problem(pairs, q_fit)
     notes += _bound_notes(run, theta)
     labels = run.labels()
-    weak = undetermined(final_problem, theta, labels)
+    weak = undetermined(final_problem, theta, labels, axes=run.factor_axes())
     factors_weak = [w for w in weak if w.startswith("factor:")]
     if factors_weak:
         notes.append("segment factors the data and the priors barely determine (posterior SD above 5 %): " + ", ".join(factors_weak))
@@ -542,7 +546,7 @@ def _tie_undetermined(run, chosen, q_sub, theta):
     """Segments whose factor neither the frames nor the priors determine follow their parent
     (said, not hidden): the run's parameters are rebuilt; returns (theta, the bodies tied)."""
     probe = run.problem(chosen, q_sub, noise_sd=NOMINAL_NOISE)
-    weak = [n[len("factor:"):] for n in undetermined(probe, theta, run.labels()) if n.startswith("factor:")]
+    weak = [n[len("factor:"):] for n in undetermined(probe, theta, run.labels(), axes=run.factor_axes()) if n.startswith("factor:")]
     if not weak:
         return theta, ()
     params = run.params

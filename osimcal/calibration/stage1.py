@@ -245,12 +245,18 @@ def stage1_leverage(problem: Stage1Problem, theta, pose_dof: int) -> np.ndarray:
     return h + (omega * pose_dof)[:, None] * share
 
 
-def undetermined(problem: Stage1Problem, theta, names, factor_sd: float = 0.05) -> list[str]:
+def undetermined(problem: Stage1Problem, theta, names, factor_sd: float = 0.05, axes: int = 1) -> list[str]:
     """Parameters the frames and the priors barely determine: factors whose posterior SD exceeds
     `factor_sd`, displacements whose posterior SD is more than 1/sqrt(2) of their prior SD (the
-    data tell less about them than the prior does). Names are the parameters' labels."""
+    data tell less about them than the prior does). Names are the parameters' labels.
+
+    axes : 3 for per-axis factors held together by an isotropy prior (a segment's axes
+    consecutive): a segment is judged by the SD of its mean factor, and all its axes are named
+    when that is above `factor_sd`. An axis no marker spreads along (a thigh's width) follows its
+    segment's other axes through that prior; it does not make the segment undetermined."""
     C = posterior_covariance(stage1_hessian(problem, theta))
-    sd = np.sqrt(np.diag(C))
     P = problem.n_factors
-    weak = np.r_[sd[:P] > factor_sd, sd[P:] > problem.offset_sd / np.sqrt(2.0)]
+    mean = np.kron(np.eye(P // axes), np.full((1, axes), 1.0 / axes))  # (P / axes, P)
+    segment_sd = np.sqrt(np.einsum("ip,pq,iq->i", mean, C[:P, :P], mean))
+    weak = np.r_[np.repeat(segment_sd > factor_sd, axes), np.sqrt(np.diag(C))[P:] > problem.offset_sd / np.sqrt(2.0)]
     return [names[i] for i in np.flatnonzero(weak)]

@@ -199,6 +199,21 @@ def test_per_axis_factors_write_a_model_opensim_agrees_with(osim, gait, tmp_path
         np.testing.assert_allclose(oracle.marker_positions(gait.marker_names), ours[row], atol=1e-9)
 
 
+def test_per_axis_factors_measure_a_small_subject_as_uniform_ones_do(gait, real_case):
+    """A thigh's width axis has no marker spread along it: with per-axis factors the isotropy
+    prior holds it to the thigh's other axes, and the segment stays measured. Judged axis by axis
+    (before), one such axis tied the whole segment to its parent as "not measured" once the
+    subject was small enough: the real walk shrunk to 0.65 (a child) tied both thighs to the
+    pelvis (their width axes' SD 0.051 against the 5 % rule; 0.047 at full size)."""
+    walk = read_markers(real_case["walk"])
+    child = dataclasses.replace(walk, positions=0.65 * walk.positions)
+    result = _quiet_calibrate(gait, {"walk": child}, options=CalibrationOptions(per_axis=True, max_iterations=2))
+    limbs = [n for n in result.length_table if n.startswith(("femur_r->", "femur_l->", "tibia_r->", "tibia_l->"))]
+    assert len(limbs) == 4
+    for name in limbs:
+        assert result.length_table[name]["measured"], f"{name}: {result.length_table[name]}"
+
+
 def test_parameters_at_bounds_are_named():
     from osimcal.calibration.calibrate import parameters_at_bounds
 
