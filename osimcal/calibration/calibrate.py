@@ -450,6 +450,7 @@ def _prepare(model, trials, static, uniform_factor, options, height=None):
     if absent:
         notes.append(f"model markers with no data in any trial, not used: {', '.join(absent)}")
     params = _parameters(model, tracked, options, options.tied)
+    _check_per_axis(model, params)
     if params.n == 0:
         raise ConfigError("nothing to calibrate: no segment factor is free and no marker is uncertain")
     w = np.zeros(len(names))
@@ -464,6 +465,18 @@ def _prepare(model, trials, static, uniform_factor, options, height=None):
               options, _pools(trials, trial_names, static, measured, tracked, options), height)
     run.set_parameters(params)
     return run, notes
+
+
+def _check_per_axis(model, params) -> None:
+    """ConfigError, before any work, for per-axis factors on a body OpenSim scales only uniformly."""
+    from ..scaling.rules import uniform_only_bodies
+
+    if not params.per_axis:
+        return
+    for body, why in uniform_only_bodies(model).items():
+        if params.follows[body] >= 0:
+            raise ConfigError(f"per-axis factors: body '{model.bodies[body].name}' needs one uniform factor: it is {why} "
+                              "(OpenSim does not define non-uniform scaling there); calibrate without per-axis factors")
 
 
 def no_markers_error(names, in_data, weights, blank=()) -> ConfigError:

@@ -45,7 +45,7 @@ from ..model.xmlutil import child, elements, floats_of, text_of
 from ..validate import check_mass, nonfinite
 from .paths import force_paths, model_element, path_lengths
 
-__all__ = ["scale_model", "check_factors", "check_mass", "positive", "scale_inertia", "PATH_LENGTH_PROPERTIES", "NOT_LENGTH_SCALED"]
+__all__ = ["scale_model", "uniform_only_bodies", "check_factors", "check_mass", "positive", "scale_inertia", "PATH_LENGTH_PROPERTIES", "NOT_LENGTH_SCALED"]
 
 PATH_LENGTH_PROPERTIES = ("optimal_fiber_length", "tendon_slack_length", "resting_length", "slack_length")
 """Force properties OpenSim multiplies by the path-length ratio (muscles, ligaments, path springs)."""
@@ -191,6 +191,22 @@ def _in_4x_format(model):
     return converted
 
 
+
+def uniform_only_bodies(model) -> dict:
+    """{body index: why} of the bodies OpenSim scales only uniformly: the parent of a joint whose
+    translational coordinate a CoordinateCouplerConstraint drives (its scale_factor takes the
+    parent's one factor; `_Rules.couplers`)."""
+    out = {}
+    for c in model.couplers:
+        coordinate = model.coordinates[c.dependent]
+        if coordinate.motion_type != "translational":
+            continue
+        joint = model.joints[model.joint_names.index(coordinate.joint)]
+        if joint.parent != GROUND:
+            out.setdefault(joint.parent, f"the parent of joint '{joint.name}', whose coordinate '{coordinate.name}' is driven "
+                                         f"by CoordinateCouplerConstraint '{c.name}'")
+    return out
+
 class _Scaler:
     """Applies the value rules to one tree; `s_of(frame path)` is the factor of its base body."""
 
@@ -311,7 +327,8 @@ class _Scaler:
             if not (s[0] == s[1] == s[2]):
                 raise ConfigError(f"body '{self.model.bodies[joint.parent].name}' needs one uniform scale factor: it is the parent of "
                                   f"joint '{joint.name}', whose coordinate '{name}' is driven by CoordinateCouplerConstraint "
-                                  f"'{c.get('name')}' (OpenSim does not define non-uniform scaling there); got {tuple(s)}")
+                                  f"'{c.get('name')}' (OpenSim does not define non-uniform scaling there); got "
+                                  f"{' / '.join(f'{v:.6g}' for v in s)}")
             _multiply(c, "scale_factor", s[0], self.path, default=1.0)
 
     def bodies(self, preserve_mass_distribution: bool, mass: float | None) -> None:

@@ -214,6 +214,19 @@ def test_per_axis_factors_measure_a_small_subject_as_uniform_ones_do(gait, real_
         assert result.length_table[name]["measured"], f"{name}: {result.length_table[name]}"
 
 
+def test_per_axis_factors_on_a_body_opensim_scales_only_uniformly_are_refused_before_any_work():
+    """leg39's knee translations follow the knee angle through CoordinateCouplerConstraints,
+    whose scale factor takes the femur's one factor: OpenSim defines no non-uniform scaling there.
+    Per-axis factors for the femur are refused up front (they were, before, only when the
+    calibrated model was written, after the whole run)."""
+    from tests.conftest import shared_path
+
+    leg = load_model(shared_path("leg39", "leg39.osim"))
+    subject = make_subject(leg, seed=1, n=5)
+    with pytest.raises(ConfigError, match="body 'femur_r' needs one uniform factor: it is the parent of joint 'knee_r'"):
+        _quiet_calibrate(leg, {"trial": subject.trial}, options=CalibrationOptions(per_axis=True, max_iterations=1))
+
+
 def test_parameters_at_bounds_are_named():
     from osimcal.calibration.calibrate import parameters_at_bounds
 
