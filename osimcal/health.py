@@ -47,7 +47,8 @@ __all__ = [
 REJECT_MEAN_ERROR_M = 0.030
 """A mean marker distance above this (m) is one a motion lab would reject."""
 FACTOR_BAND = (0.5, 2.0)
-"""Segment factors relative to the generic model outside this band describe no human subject."""
+"""Segment factors outside this band of the generic model (of the uniform factor the subject's height
+gives, when the markers agree with it: `_size_reference`) describe no human subject."""
 FAILED_FRAMES_LIMIT = 0.05
 """The largest fraction of frames IK may fail (too few markers) in a trial."""
 WORSE_THAN_START = (1.05, 0.001)
@@ -371,13 +372,24 @@ def _at_bounds(factors: dict, bounds, uniform) -> list:
     return [b for b, f in factors.items() if any(v / uniform <= lo * (1 + 1e-6) or v / uniform >= hi * (1 - 1e-6) for v in f)]
 
 
-def _band_check(factors: dict) -> dict:
+def _size_reference(summary: dict) -> tuple[float, str]:
+    """(factor, what it is) the segment factors are judged against: the uniform factor the subject's
+    height gives, when the markers agree with it (`_start_check`: a child's whole body is small,
+    not its segments), else 1, the generic model."""
+    start = summary.get("start") or {}
+    factor, by_height = start.get("factor"), start.get("height_factor")
+    if factor and by_height and abs(factor / by_height - 1.0) <= HEIGHT_START_MISMATCH[1 if start.get("model_height_rough") else 0]:
+        return float(by_height), f"the {by_height:.3g} the subject's height gives"
+    return 1.0, "the generic model"
+
+
+def _band_check(factors: dict, reference: float = 1.0, against: str = "the generic model") -> dict:
     lo, hi = FACTOR_BAND
-    outside = {b: f for b, f in factors.items() if any(not (lo <= v <= hi) for v in f)}
+    outside = {b: f for b, f in factors.items() if any(not (lo <= v / reference <= hi) for v in f)}
     shown = ", ".join(f"{b} {'/'.join(f'{v:.4g}' for v in f)}" for b, f in list(outside.items())[:6])
-    return _check(not outside, f"segment factors outside {lo:g}-{hi:g} of the generic model describe no human subject: "
+    return _check(not outside, f"segment factors outside {lo:g}-{hi:g} times {against} describe no human subject: "
                                f"{shown} (height in metres? marker units? the model's size?)",
-                  band=list(FACTOR_BAND), outside=sorted(outside))
+                  band=list(FACTOR_BAND), reference=reference, outside=sorted(outside))
 
 
 def _bounds_check(summary: dict, factors: dict) -> dict:
@@ -597,7 +609,7 @@ def calibration_health(summary: dict) -> dict:
                                        f"the calibration ended worse than its uniformly scaled start on the calibration "
                                        f"frames ({1000 * start:.1f} -> {1000 * same_frames:.1f} mm)", start_m=start, final_m=same_frames)
     factors = {b: _flat(f) for b, f in summary.get("factors", {}).items()}
-    checks["factor_band"] = _band_check(factors)
+    checks["factor_band"] = _band_check(factors, *_size_reference(summary))
     checks["factor_bounds"] = _bounds_check(summary, factors)
     box = _offset_box_check(summary)
     if box:

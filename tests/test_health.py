@@ -61,6 +61,20 @@ def test_each_check_fails_on_its_case(changes, check, words):
     assert words in health["problems"][0]
 
 
+def test_a_small_subject_whose_height_agrees_is_judged_against_its_own_size():
+    """A 0.85 m child on a 1.8 m model has factors near 0.48: outside 0.5-2 of the generic model,
+    inside it of the factor its height gives when the markers agree with that height. Without a
+    height, or with one the markers contradict, the generic model stays the reference."""
+    child = {"factors": {"tibia_r": 0.4761, "femur_r": 0.49}, "uniform_factor": 0.485}
+    agreeing = calibration_health(_summary(**child, start={"factor": 0.485, "height_factor": 0.472}))
+    assert agreeing["checks"]["factor_band"]["ok"], agreeing["problems"]
+    assert agreeing["checks"]["factor_band"]["reference"] == pytest.approx(0.472)
+    for start in ({}, {"factor": 0.485, "height_factor": 0.95}):
+        health = calibration_health(_summary(**child, start=start))
+        assert not health["checks"]["factor_band"]["ok"]
+        assert "0.5-2 times the generic model" in health["checks"]["factor_band"]["problem"]
+
+
 def test_a_large_mean_error_names_each_trial_s_error():
     trials = {"walk": {"frames": 150, "failed_frames": 0, "mean_marker_distance_m": 0.018},
               "static": {"frames": 300, "failed_frames": 0, "mean_marker_distance_m": 0.0512}}
