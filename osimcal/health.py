@@ -29,6 +29,7 @@ __all__ = [
     "UNTRUSTWORTHY_EXIT",
     "calibration_health",
     "final_errors",
+    "loop_iterations",
     "worse_than_start",
     "ik_health",
     "undetermined_counts",
@@ -505,6 +506,13 @@ def final_errors(ik: dict, history: list) -> dict:
     return {"motion_m": _pooled(motion) if motion else _pooled(ik.values()), "motion_trials": [n for n in ik if n != static],
             "static": static, "static_m": _pooled([ik[static]]) if static else None,
             "every_frame_m": _pooled(ik.values()), "calibration_frames_m": frames}
+
+
+def loop_iterations(history: list) -> int:
+    """The iterations of the calibration loop in `history` (calibration.json "iterations"), as the
+    run counts them ("converged after N iterations"): the uniform start (iteration 0) and the
+    polish are not iterations of the loop."""
+    return sum(1 for h in history if h.get("iteration") not in (0, "polish"))
 
 
 STAGE_FRAMES_RULE = 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..health import final_errors
+from ..health import final_errors, loop_iterations
 from .geometry import segment_lengths
 
 __all__ = ["format_result", "print_result"]
@@ -16,7 +16,7 @@ __all__ = ["format_result", "print_result"]
 def _outcome(result) -> str:
     loop = [h for h in result.history if h["iteration"] != "polish"]
     polish = [h for h in result.history if h["iteration"] == "polish"]
-    n = len(loop) - 1
+    n = loop_iterations(result.history)
     verdict = (f"converged after {n} iteration{'s' if n != 1 else ''}" if result.converged
                else f"not converged after {n} iterations")
     text = (f"calibration: {verdict}; mean marker distance {1000 * loop[0]['mean_error_m']:.2f} mm with the uniformly "

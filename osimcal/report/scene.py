@@ -3,7 +3,8 @@ output folder's files (the calibrated .osim and its Geometry/, each ``<trial>_ik
 measured trials that ``setup_calibrate.xml`` names).
 
 Per calibration: the meshes in their body's frame (decimated to a budget of triangles); per
-trial, at most `MAX_FRAMES` evenly spread frames of the IK motion: the body poses, the model's
+trial, at most `MAX_FRAMES` evenly spread frames of the IK motion (their rows of the .mot, which
+the view's clock numbers them by, of its "motion_frames"): the body poses, the model's
 markers, the measured markers nearest in time, and the skeleton (a line from each joint centre
 to its child joints' centres). Numbers go to the page as base64 little-endian float32 / uint32
 arrays (metres, OpenSim's Y-up ground frame), which `viewer.js` draws.
@@ -121,7 +122,7 @@ def _trial_frames(model, all_times, all_q, measured, pairs):
     X = model.body_transforms(q)  # (N, B, 4, 4)
     centres = np.stack([X[:, j.child] @ np.asarray(j.X_B_M)[:, 3] for j in model.joints], axis=1)[..., :3]  # (N, J, 3)
     skeleton = np.stack([centres[:, [a for a, _ in pairs]], centres[:, [b for _, b in pairs]]], axis=2)  # (N, S, 2, 3)
-    out = {"times": _b64(times, "f4"), "frames": int(len(rows)), "bodies": _b64(X[:, :, :3, :].transpose(0, 1, 3, 2), "f4"),
+    out = {"times": _b64(times, "f4"), "frames": int(len(rows)), "rows": rows.tolist(), "motion_frames": int(len(all_times)), "bodies": _b64(X[:, :, :3, :].transpose(0, 1, 3, 2), "f4"),
            "model_markers": _b64(model.marker_positions(q), "f4"), "skeleton": _b64(skeleton, "f4"), "segments": len(pairs)}
     if measured is not None:
         index = np.clip(np.searchsorted(measured.times, times), 0, measured.n_frames - 1)

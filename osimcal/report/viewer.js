@@ -259,11 +259,17 @@
     if (toggles.model.checked) dots(points.model, MODEL, 5);
     if (toggles.measured.checked) dots(points.measured, MEASURED, 3);
   }
+  function frameText(trial, f) {
+    // the frame's row of the IK motion (.mot, .sto), and how many of its frames the view shows
+    if (!trial.rows) return "frame " + (f + 1) + " of " + trial.frames;
+    const shown = trial.frames < trial.motion_frames ? "; " + trial.frames + " of them shown" : "";
+    return "frame " + (trial.rows[f] + 1) + " of " + trial.motion_frames + shown;
+  }
   function draw() {
     const entry = entries[view.entry];
     const points = framePoints(entry, view.frame);
     if (gl) drawGL(entry, points); else draw2D(entry, points);
-    clock.textContent = "t = " + entry.times[view.frame].toFixed(3) + " s (frame " + (view.frame + 1) + " of " + entry.trial.frames + ")";
+    clock.textContent = "t = " + entry.times[view.frame].toFixed(3) + " s (" + frameText(entry.trial, view.frame) + ")";
   }
   function choose(index) {
     view.entry = index; view.frame = 0;

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..atomic import atomic_write
 from ..errors import ConfigError, OsimcalError
-from ..health import calibration_health, final_errors, outliers
+from ..health import calibration_health, final_errors, loop_iterations, outliers
 from . import plots
 from .inputs import INPUTS_FILE, inputs_text, recorded_inputs
 from .lengths import gather_lengths, read_compare, reference_lengths
@@ -43,7 +43,7 @@ class Report:
 
 
 def _overview(results, judged: dict) -> Table:
-    columns = [Column("calibration", "calibration"), Column("trials", "trials"), Column("iterations", "iterations", "{:d}"),
+    columns = [Column("calibration", "calibration"), Column("trials", "trials"), Column("iterations", "loop iterations", "{:d}"),
                Column("converged", "converged"), Column("trustworthy", "trustworthy"),
                Column("final_error_mm", "final mean error, motion trials (mm)", "{:.2f}"),
                Column("static_error_mm", "static trial (mm)", "{:.2f}"),
@@ -56,12 +56,13 @@ def _overview(results, judged: dict) -> Table:
         errors = s.get("final_error") or final_errors(s.get("ik") or {}, history)
         final = errors["motion_m"] if errors.get("motion_m") is not None else (history[-1].get("mean_error_m") if history else None)
         health = judged.get(cal.name)
-        rows.append([cal.name, ", ".join(s.get("ik") or {}), len(history), "yes" if s.get("converged") else "no",
+        rows.append([cal.name, ", ".join(s.get("ik") or {}), loop_iterations(history), "yes" if s.get("converged") else "no",
                      None if health is None else ("yes" if health.get("trustworthy", True) else "NO"),
                      None if final is None else 1000 * final,
                      None if errors.get("static_m") is None else 1000 * errors["static_m"], s.get("uniform_factor"), inputs.get("height_m"),
                      inputs.get("mass_kg")])
-    return Table("calibrations", "Calibrations", columns, rows, "From each calibration.json; trials: every trial it ran IK on.")
+    return Table("calibrations", "Calibrations", columns, rows, "From each calibration.json; trials: every trial it ran IK on; iterations: of the loop, "
+                 "as the run counts them (the uniform start and the polish are not iterations).")
 
 
 def verdicts(results) -> dict:

@@ -45,7 +45,12 @@ PROBE = """<script>window.addEventListener('load', () => {
       if (Math.min(r, g, b) > 120) drawn.mesh++;
     }
   }
+  const slider = document.querySelector('#osimcal-viewer input[type=range]');
+  const clock = document.querySelector('#osimcal-viewer .time');
+  const clocks = clock ? [clock.textContent] : [];
+  if (slider && clock) { slider.value = '5'; slider.dispatchEvent(new Event('input')); clocks.push(clock.textContent); }
   document.body.setAttribute('data-probe', JSON.stringify({
+    clocks,
     images: images.map(i => ({alt: i.alt, decoded: i.complete && i.naturalWidth > 100, box: box(i)})),
     tables: Object.fromEntries([...document.querySelectorAll('table')].map(t => [t.id, t.rows.length])),
     canvas: canvas ? box(canvas) : null, drawn, height: document.documentElement.scrollHeight, external,
@@ -157,3 +162,23 @@ def test_screenshot_shows_angles_heat_maps_offsets_and_the_3d_view(which, cross_
     assert found["tables"]["table-offsets"] > 10, found["tables"]
     grid = (np.abs(pixels - [0xE6, 0xE6, 0xE6]).max(axis=2) < 4).sum(axis=1)
     assert (grid > 300).sum() >= 10, "table header rows (grey) not rendered"
+
+
+def test_the_3d_view_clock_numbers_the_motion_rows(gait_outdir, tmp_path, monkeypatch):
+    """qa27 F3: with a trial subsampled for the view, the clock said "frame 1 of 120" of a 180-frame
+    trial: its frame number is now the row of the .mot (and it says how many are shown)."""
+    from osimcal.mocap import read_motion
+    from osimcal.report import scene
+    from osimcal.report.write import write_report
+
+    outdir = tmp_path / "out"
+    shutil.copytree(gait_outdir, outdir)
+    monkeypatch.setattr(scene, "MAX_FRAMES", 20)
+    write_report(outdir)
+    motion = read_motion(outdir / "walk1_ik.mot")
+    rows = np.unique(np.linspace(0, len(motion.times) - 1, 20).round().astype(int))
+    found, console = _probe(_chromium(), outdir / "report.html", tmp_path)
+    assert console == "", console
+    first, sixth = found["clocks"]
+    assert first.startswith(f"t = {motion.times[0]:.3f} s") and f"(frame 1 of {len(motion.times)}; 20 of them shown)" in first, first
+    assert sixth == f"t = {motion.times[rows[5]]:.3f} s (frame {rows[5] + 1} of {len(motion.times)}; 20 of them shown)", sixth

@@ -84,6 +84,17 @@ def test_lengths_table_sigma_n_from_each_calibration_json(cross_outdir):
     assert 150 < np.mean(width) < 250 and "lower arm R" in rows
 
 
+def test_the_calibrations_table_counts_the_iterations_the_run_printed(cross_outdir):
+    """qa27 F3: the table said 4 iterations where the run said "converged after 2 iterations" (it
+    counted the uniform start and the polish)."""
+    rows = read_csv(cross_outdir / "report_calibrations.csv")
+    assert [r["calibration"] for r in rows] == list(PARTS)
+    for row in rows:
+        history = _summary(cross_outdir, row["calibration"])["iterations"]
+        loop = [h["iteration"] for h in history if h["iteration"] != "polish"]
+        assert loop == list(range(len(loop))) and int(row["iterations"]) == loop[-1] >= 1, (row, loop)
+
+
 def test_convergence_and_markers_from_the_files(cross_outdir):
     rows = read_csv(cross_outdir / "report_convergence.csv")
     for p in PARTS:
