@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import refuse_overwrite_input
-from ..errors import ConfigError, OsimcalWarning
+from ..errors import ConfigError, OsimcalWarning, did_you_mean
 from ..health import empty_frames_text, frame_runs, root_tilt, runs_text
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, check_vertical, read_markers, read_motion, write_motion
@@ -157,7 +157,9 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
     else:
         tracked = {}
         for name, w in weights.items():
-            if w <= 0:
+            if not np.isfinite(w) or w < 0:
+                raise ConfigError(f"weights: marker '{name}' has weight {w}: a weight is a number >= 0 (0 leaves the marker out)")
+            if w == 0:
                 continue
             if name not in model_names:
                 notes.append(f"weighted marker '{name}' is not in the model, ignored")
@@ -170,8 +172,21 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
         notes.append(f"model markers without data, ignored: {', '.join(absent_trial)}")
     if not tracked:
         raise ConfigError(f"{trial.source or 'trial'}: no marker of the trial matches a model marker "
-                          f"(model has {', '.join(model.marker_names[:8])}...; trial has {', '.join(trial.names[:8])}...)")
+                          f"(model has {', '.join(model.marker_names[:8])}...; trial has {', '.join(trial.names[:8])}...)"
+                          + ("" if weights is None else _weights_text(weights, model_names, trial_names)))
     return tracked, notes
+
+
+def _weights_text(weights: dict, model_names: set, trial_names: set) -> str:
+    """What of `weights` left no marker to track: '; weights given for N markers (only those are
+    tracked): none in the model: R.ASISS (did you mean 'R.ASIS'?) ...'."""
+    unknown = [f"{n}{did_you_mean(n, model_names)}" for n in weights if n not in model_names]
+    no_data = [n for n in weights if n in model_names and n not in trial_names]
+    zero = [n for n, w in weights.items() if w == 0 and n in model_names and n in trial_names]
+    parts = [f"not in the model: {', '.join(unknown)}" if unknown else "", f"not in the trial: {', '.join(no_data)}" if no_data else "",
+             f"weight 0: {', '.join(zero)}" if zero else ""]
+    return (f"; weights were given for {len(weights)} marker(s), and only those are tracked: "
+            + "; ".join(p for p in parts if p))
 
 
 def _coverage(model, problem: IKProblem, intended) -> tuple[np.ndarray, list]:
@@ -264,7 +279,9 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     ----------
     model : `Model`.
     trial : `MarkerTrajectories` or a .trc/.c3d path.
-    weights : {marker name: weight}; None tracks every model marker the trial has, weight 1.
+    weights : {marker name: weight >= 0}: only these markers are tracked; None tracks every model
+        marker the trial has, weight 1. (The CLI's --weight M=W changes one marker's weight and
+        keeps the others': {**dict.fromkeys(model.marker_names, 1.0), "M": W} here.)
     start, end : time window in s (inclusive); None for the trial's ends.
     coordinate_tasks : IK coordinate tasks (`osimcal.ik.setup.CoordinateTask`).
     coordinate_file : .mot/.sto giving the from_file task values.

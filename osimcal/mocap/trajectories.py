@@ -139,8 +139,9 @@ class MarkerTrajectories:
         keep = (self.times >= lo) & (self.times <= hi)
         if not keep.any():
             span = f"{self.times[0]:.6g}-{self.times[-1]:.6g} s" if self.n_frames else "no frames"
-            raise ConfigError(f"{self.source or 'trajectories'}: no frame in the time range "
-                              f"{start}-{end} s (the trial spans {span})")
+            asked = f"{start:g}-{end:g} s" if start is not None and end is not None else (
+                f"from {start:g} s" if start is not None else f"up to {end:g} s")
+            raise ConfigError(f"{self.source or 'trajectories'}: no frame in the time range {asked} (the trial spans {span})")
         first = int(np.argmax(keep))
         meta = dict(self.metadata, first_frame=int(self.metadata.get("first_frame", 1)) + first)
         return dataclasses.replace(self, times=self.times[keep], positions=self.positions[keep], metadata=meta)

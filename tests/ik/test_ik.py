@@ -193,6 +193,25 @@ def test_time_range_outside_trial(shared):
         inverse_kinematics(model, shared("arm26", "arm26_elbow_flex.trc"), start=5.0, end=6.0)
 
 
+def test_an_open_time_range_is_said_as_such(shared):
+    model = load_model(shared("arm26", "arm26.osim"))
+    with pytest.raises(ConfigError, match=r"no frame in the time range from 50 s \(the trial spans 0-"):
+        inverse_kinematics(model, shared("arm26", "arm26_elbow_flex.trc"), start=50)
+
+
+def test_api_weights_name_what_left_nothing_to_track(shared):
+    """weights= tracks only the markers it names: a misspelt one is named with the model's
+    closest marker (it was 'no marker of the trial matches a model marker', both lists alike),
+    and a negative weight is an error (it was left out silently)."""
+    model = load_model(shared("arm26", "arm26.osim"))
+    trial = shared("arm26", "arm26_elbow_flex.trc")
+    name = model.marker_names[0]
+    with pytest.raises(ConfigError, match=rf"only those are tracked: not in the model: {name}X \(did you mean '{name}'\?\)"):
+        inverse_kinematics(model, trial, weights={name + "X": 2.0}, quiet=True)
+    with pytest.raises(ConfigError, match=rf"weights: marker '{name}' has weight -1.0: a weight is a number >= 0"):
+        inverse_kinematics(model, trial, weights={name: -1.0}, quiet=True)
+
+
 def test_setup_naming_missing_file_and_no_partial_output(shared, tmp_path, capsys):
     text = shared("arm26", "arm26_Setup_InverseKinematics.xml").read_text().replace("arm26_elbow_flex.trc", "missing.trc")
     setup = tmp_path / "setup.xml"
