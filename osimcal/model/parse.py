@@ -419,10 +419,45 @@ def load_model(path, markers=None) -> Model:
         if path.suffix.lower() == ".osim":
             raise
         raise OsimParseError(path, f"{not_a_model(path)}; as XML: {exc.message}", exc.line) from None
+    inline_files(tree, path)
     if markers is None:
         return model_from_tree(tree, path)
     attach_marker_set(tree, markers, 20000 if _is_legacy(tree, path) else _version(tree.getroot(), path))
     return dataclasses.replace(model_from_tree(tree, path), marker_set_file=Path(markers))
+
+
+MAX_FILE_DEPTH = 8
+"""Deepest chain of ``file=`` references followed (a file naming itself would never end)."""
+
+
+def inline_files(tree, path, depth: int = 0) -> None:
+    """Replace, in place, the contents of every element with a ``file`` attribute (``<ConstraintSet
+    name="constraintset" file="cset.xml"/>``) by those of the object that file holds, as OpenSim's
+    Object reader does (path relative to the referring file; the file may be a bare object or an
+    OpenSimDocument around it). The inlined elements take the referring element's line, so that
+    errors point at the line of `path` that names the file."""
+    for element in [e for e in tree.getroot().iter() if isinstance(e.tag, str) and e.get("file")]:
+        name = element.get("file")
+        where = f"<{element.tag} file=\"{name}\">"
+        target = Path(path).parent / name
+        if depth >= MAX_FILE_DEPTH:
+            raise OsimParseError(path, f"{where}: more than {MAX_FILE_DEPTH} nested file references", element.sourceline)
+        if not target.is_file():
+            raise OsimParseError(path, f"{where}: no such file {target}", element.sourceline)
+        sub = read_document(target)
+        inline_files(sub, target, depth + 1)
+        root = sub.getroot()
+        held = root if root.tag != "OpenSimDocument" else next((e for e in root if isinstance(e.tag, str)), None)
+        if held is None or held.tag != element.tag:
+            raise OsimParseError(path, f"{where}: {target} holds <{held.tag if held is not None else 'nothing'}>, "
+                                       f"not <{element.tag}>", element.sourceline)
+        for old in list(element):
+            element.remove(old)
+        for part in held:
+            element.append(copy.deepcopy(part))
+        for e in element.iter():
+            e.sourceline = element.sourceline
+        del element.attrib["file"]
 
 
 def _is_legacy(tree, path) -> bool:

@@ -240,3 +240,51 @@ def test_a_3x_point_constraint_survives_the_4x_conversion(osim, shared, tmp_path
     theirs.initSystem()
     assert theirs.getConstraintSet().get("AC").getConcreteClassName() == "PointConstraint"
     assert opensim_fk_error(osim, path, load_model(path)) < 1e-9
+
+
+def _split_sets(src, folder, tags) -> "Path":
+    """`src` rewritten into `folder` with each set of `tags` moved to its own file (an
+    OpenSimDocument, as OpenSim prints an object not inlined) named by a ``file`` attribute."""
+    import copy
+
+    from lxml import etree
+
+    tree = etree.parse(str(src))
+    model = tree.getroot().find("Model")
+    for tag in tags:
+        element = model.find(tag)
+        doc = etree.Element("OpenSimDocument", Version=tree.getroot().get("Version"))
+        doc.append(copy.deepcopy(element))
+        etree.ElementTree(doc).write(str(folder / f"{tag}.xml"), xml_declaration=True, encoding="UTF-8")
+        for part in list(element):
+            element.remove(part)
+        element.set("file", f"{tag}.xml")
+    tree.write(str(folder / "split.osim"), xml_declaration=True, encoding="UTF-8")
+    return folder / "split.osim"
+
+
+def test_sets_in_other_files_are_read_as_opensim_reads_them(osim, shared, tmp_path):
+    """`<ConstraintSet file="...">` / MarkerSet / BodySet / JointSet: OpenSim's Object reader takes the set
+    from the file; osimcal dropped the coupler (markers 273 mm off), or said 'no markers' (qa27r R8)."""
+    src = shared("corpus", "opensim-models", "models", "leg6dof9musc.osim")
+    split = _split_sets(src, tmp_path, ["ConstraintSet", "MarkerSet", "BodySet", "JointSet"])
+    om = osim.Model(str(split))
+    om.initSystem()
+    ours, inline = load_model(split), load_model(src)
+    assert (len(ours.couplers), len(ours.markers)) == (om.getConstraintSet().getSize(), om.getMarkerSet().getSize()) == (1, 12)
+    assert ours.body_names == inline.body_names and om.getBodySet().getSize() == len(ours.bodies) == 7
+    q = random_poses(inline, 3, seed=2)
+    np.testing.assert_array_equal(ours.marker_positions(q[0]), inline.marker_positions(q[0]))
+    oracle = OpenSimOracle(osim, split)
+    oracle.pose(dict(zip(inline.coordinate_names, q[1])))
+    np.testing.assert_allclose(ours.marker_positions(q[1])[0], oracle.marker_positions(ours.marker_names), atol=1e-9)
+
+
+def test_a_missing_or_wrong_set_file_names_the_model_line(tmp_path, shared):
+    split = _split_sets(shared("corpus", "opensim-models", "models", "leg6dof9musc.osim"), tmp_path, ["ConstraintSet"])
+    (tmp_path / "ConstraintSet.xml").unlink()
+    with pytest.raises(OsimParseError, match=r'split.osim:\d+: <ConstraintSet file="ConstraintSet.xml">: no such file'):
+        load_model(split)
+    (tmp_path / "ConstraintSet.xml").write_text('<OpenSimDocument Version="40000"><MarkerSet/></OpenSimDocument>')
+    with pytest.raises(OsimParseError, match=r"holds <MarkerSet>, not <ConstraintSet>"):
+        load_model(split)
