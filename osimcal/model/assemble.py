@@ -194,6 +194,20 @@ def _check_collinear(raw: RawModel, joint: RawJoint, axes: list) -> None:
                     raise OsimParseError(raw.path, f"CustomJoint '{joint.name}' has collinear {kind} axes", joint.line)
 
 
+CLAMP_TOLERANCE = float(np.sqrt(np.finfo(float).eps))
+"""SimTK::SqrtEps: how far OpenSim lets a clamped coordinate's default lie outside its range."""
+
+
+def _clamped_default(c: dict) -> str | None:
+    """Why a clamped coordinate's default value lies outside its range (OpenSim 4.6 refuses the model:
+    'Default coordinate value is greater than range maximum'), or None."""
+    lo, hi, value = float(c["range"][0]), float(c["range"][1]), float(c["default"])
+    if c["clamped"] and not lo - CLAMP_TOLERANCE < value < hi + CLAMP_TOLERANCE:
+        return (f"default_value {value:g} lies outside its clamped range [{lo:g}, {hi:g}] (OpenSim refuses the "
+                "model): move the default inside the range or unclamp the coordinate")
+    return None
+
+
 def _build_joint(raw: RawModel, rj: RawJoint, frames: dict, coord_index: dict, coordinates: list):
     """Joint record (with parent/child as frame base bodies) and its coordinates."""
     parent = _frame(raw, frames, rj.parent_frame, f"joint '{rj.name}' parent", rj.line)
@@ -217,7 +231,7 @@ def _build_joint(raw: RawModel, rj: RawJoint, frames: dict, coord_index: dict, c
     for c in rj.coordinates:
         if c["name"] in coord_index:
             raise OsimParseError(raw.path, f"coordinate '{c['name']}' is defined twice", c["line"])
-        problem = bad_range(float(c["range"][0]), float(c["range"][1]))
+        problem = bad_range(float(c["range"][0]), float(c["range"][1])) or _clamped_default(c)
         if problem:
             raise OsimParseError(raw.path, f"coordinate '{c['name']}': {problem}", c["line"])
         motion = c["motion_type"] or _motion_type(c["name"], axes)

@@ -288,3 +288,28 @@ def test_a_missing_or_wrong_set_file_names_the_model_line(tmp_path, shared):
     (tmp_path / "ConstraintSet.xml").write_text('<OpenSimDocument Version="40000"><MarkerSet/></OpenSimDocument>')
     with pytest.raises(OsimParseError, match=r"holds <MarkerSet>, not <ConstraintSet>"):
         load_model(split)
+
+
+@pytest.mark.parametrize("clamped, default, refused", [
+    ("true", 1.2, True), ("true", -0.7, True), ("false", 1.2, False), ("true", 0.5 + 1e-9, False),
+    ("true", 0.5 + 1e-7, True), ("true", 0.3, False)])
+def test_a_clamped_default_outside_its_range_is_refused_as_opensim_refuses_it(osim, tmp_path, clamped, default, refused):
+    """OpenSim 4.6 refuses the model ('Default coordinate value is greater than range maximum', within
+    SimTK::SqrtEps); osimcal accepted it and posed the coordinate there (qa27r R2)."""
+    text = two_body_model("PinJoint").replace(
+        '<Coordinate name="k"><default_value>0.0</default_value><range>-1.5 1.5</range><clamped>false</clamped>',
+        f'<Coordinate name="k"><default_value>{default!r}</default_value><range>-0.5 0.5</range><clamped>{clamped}</clamped>')
+    path = tmp_path / "clamped.osim"
+    path.write_text(text)
+    try:
+        osim.Model(str(path)).initSystem()
+        theirs = False
+    except Exception as exc:
+        theirs = "Default coordinate value" in str(exc)
+    assert theirs == refused
+    if refused:
+        with pytest.raises(OsimParseError, match=rf"clamped.osim:\d+: coordinate 'k': default_value .* lies outside its "
+                                                 r"clamped range \[-0.5, 0.5\]"):
+            load_model(path)
+    else:
+        assert load_model(path).coordinates[-1].default_value == default
