@@ -215,9 +215,7 @@ def read_motion(path) -> MotionTable:
             if not fields:
                 continue
             if len(fields) != width:
-                cut = "" if raw.endswith("\n") else " (file ends inside the row: truncated?)"
-                raise MocapFormatError(path, f"data row has {len(fields)} values but there are {width} columns{cut}",
-                                       lineno)
+                raise MocapFormatError(path, _row_width_problem(raw, fields, columns), lineno)
             rows.append(fields)
             numbers.append(lineno)
     if not rows:
@@ -245,6 +243,19 @@ def read_motion(path) -> MotionTable:
     in_degrees = _in_degrees(lines, path)
     _check_numbers(data, columns, numbers, path)
     return MotionTable(data[:, 0], tuple(columns[1:]), data[:, 1:], in_degrees, name, header, str(path), columns_line)
+
+
+def _row_width_problem(raw: str, fields: list, columns: list) -> str:
+    """Why a data row has not one value per column: an empty tab-separated cell (named), or a count."""
+    cells = [cell.strip() for cell in raw.rstrip("\r\n").split("\t")]
+    if not any(cells[len(columns):]):  # trailing tabs
+        cells = cells[:len(columns)]
+    empty = [j for j, cell in enumerate(cells) if not cell]
+    if "\t" in raw and len(cells) == len(columns) and empty:
+        named = ", ".join(f"{j + 1} ('{columns[j]}')" for j in empty[:3]) + (", ..." if len(empty) > 3 else "")
+        return f"empty cell in column {named} (time being 1): write a number, or nan for a missing value"
+    cut = "" if raw.endswith("\n") else " (file ends inside the row: truncated?)"
+    return f"data row has {len(fields)} values but there are {len(columns)} columns{cut}"
 
 
 def _check_numbers(data, columns, lines, path) -> None:

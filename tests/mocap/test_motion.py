@@ -101,6 +101,8 @@ BODY = "time\ta\tb\n0.0\t1\t2\n0.1\t3\t4\n"
     ("x\nendheader\n" + BODY + "0.2\t5\n", "data row has 2 values but there are 3 columns", 6),
     ("x\nendheader\n" + BODY + "0.2\t5\t6", None, None),  # a complete last row without newline is fine
     ("x\nendheader\n" + BODY + "0.2\t5", r"truncated", 6),
+    ("x\nendheader\n" + BODY.replace("0.1\t3\t4", "0.1\t\t4"), r"empty cell in column 2 \('a'\) \(time being 1\)", 5),
+    ("x\nendheader\n" + BODY.replace("0.1\t3\t4", "0.1\t3\t"), r"empty cell in column 3 \('b'\)", 5),
     ("x\nendheader\n" + BODY.replace("\t3\t", "\tthree\t"), "column 'a' value 'three' is not a number", 5),
     ("x\ninDegrees=maybe\nendheader\n" + BODY, "inDegrees='maybe'", 2),
     ("x\nendheader\nframe\ta\n0\t1\n", "first column should be 'time'", 3),
