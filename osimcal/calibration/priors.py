@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, did_you_mean
 from ..model.types import GROUND
 
 __all__ = ["MarkerPrior", "CLASSES", "CLASS_SIGMA", "NAME_RULES", "classify_name", "marker_priors", "read_prior_sidecar",
@@ -187,7 +187,7 @@ def check_prior_entry(name, spec, where: str, marker_names) -> dict:
     naming `where` and the entry for an unknown marker or class, or a sigma that is not a
     positive finite number. `spec`: a class name, a number (sigma in m) or a dict of both."""
     if name not in marker_names:
-        raise ConfigError(f"{where}: entry '{name}': no marker of that name in the model")
+        raise ConfigError(f"{where}: entry '{name}': no marker of that name in the model{did_you_mean(name, marker_names)}")
     spec = as_spec(spec)
     if not isinstance(spec, dict) or not spec or set(spec) - {"class", "sigma_m"}:
         raise ConfigError(f"{where}: entry '{name}': expected a class ({', '.join(CLASSES)}), a sigma in m, "

@@ -17,7 +17,8 @@ from pathlib import Path
 from lxml import etree
 
 from ..atomic import atomic_write
-from ..errors import ConfigError, OsimParseError
+from ..errors import ConfigError, OsimParseError, did_you_mean
+from ..ik.setup import task_weight
 from ..model.parse import document_element
 from ..model.xmlutil import check_known, child, describe, elements, float_of, range_of, text_of
 from ..validate import check_options, check_subject
@@ -48,6 +49,8 @@ class CalibrationSetup:
     filter_cutoff: float | None = None  # Hz
     results_directory: Path | None = None
     options: CalibrationOptions = field(default_factory=CalibrationOptions)
+    # the setup file's line of each marker it names: {(element tag, marker name): line}
+    marker_lines: dict = field(default_factory=dict, compare=False)
 
 
 # (element, CalibrationOptions field, kind: a converter from text, a name of `_parse_value`, or the
@@ -135,13 +138,14 @@ def read_setup(path) -> CalibrationSetup:
         el = child(tool, tag)
         if el is not None and el.text and el.text.strip():
             values[name] = _parse_value(kind, el.text.strip(), path, el)
-    uncertain = {}
+    uncertain, lines = {}, {}
     for m in elements(child(child(tool, "UncertainMarkerSet"), "objects")):
         axes = "".join((text_of(m, "free_axes", "x y z") or "").split()).lower()
         if not m.get("name") or not axes or set(axes) - set("xyz"):
             raise OsimParseError(path, f"{describe(m)} needs a marker name and free axes of 'xyz', has "
                                        f"name={m.get('name')!r} free_axes={axes!r}", m.sourceline)
         uncertain[m.get("name")] = axes
+        lines[(m.tag, m.get("name"))] = m.sourceline
     if uncertain:
         values["uncertain"] = uncertain
     priors = {}
@@ -155,12 +159,14 @@ def read_setup(path) -> CalibrationSetup:
             except ValueError:
                 raise OsimParseError(path, f"{describe(m)}: bad sigma '{text_of(m, 'sigma')}'", m.sourceline) from None
         priors[m.get("name")] = spec
+        lines[(m.tag, m.get("name"))] = m.sourceline
     if priors:
         values["marker_priors"] = (("setup", priors, f"{path}: MarkerPriorSet"),)
     weights = {}
     for task in elements(child(child(tool, "IKTaskSet"), "objects")):
         if task.tag == "IKMarkerTask" and (text_of(task, "apply", "true") or "").lower() == "true":
-            weights[task.get("name")] = float_of(task, "weight", 1.0, path)
+            weights[task.get("name")] = task_weight(task, path)
+            lines[(task.tag, task.get("name"))] = task.sourceline
     if weights:
         values["weights"] = weights
     number = lambda tag: None if text_of(tool, tag) in (None, "-1") else float_of(tool, tag, None, path)  # noqa: E731
@@ -186,6 +192,7 @@ def read_setup(path) -> CalibrationSetup:
         filter_cutoff=number("filter_cutoff"),
         results_directory=_path(base, text_of(tool, "results_directory")),
         options=options,
+        marker_lines=lines,
     )
 
 
@@ -320,13 +327,28 @@ def template() -> str:
 
 def check_setup(setup: CalibrationSetup, source=None) -> None:
     """Errors for a setup that cannot run (naming the missing piece, and `source`, the setup file
-    the values come from, when given)."""
+    the values come from, when given); a marker the setup names that the model lacks, naming the
+    setup's line."""
     try:
         _check_setup(setup)
     except ConfigError as exc:
         if source is None:
             raise
         raise ConfigError(f"{source}: {exc}") from None
+    if source is not None and setup.marker_lines:
+        _check_marker_names(setup, source)
+
+
+def _check_marker_names(setup: CalibrationSetup, source) -> None:
+    """OsimParseError naming the line of the first marker of the setup's marker sets that the model
+    (with the setup's marker set) does not have."""
+    from ..model import load_model
+
+    names = load_model(setup.model_file, markers=setup.marker_set_file).marker_names
+    for (tag, name), line in setup.marker_lines.items():
+        if name not in names:
+            raise OsimParseError(source, f"<{tag} name=\"{name}\">: no marker of that name in the model "
+                                         f"{setup.model_file}{did_you_mean(name, names)}", line)
 
 
 def _check_setup(setup: CalibrationSetup) -> None:

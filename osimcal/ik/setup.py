@@ -16,7 +16,7 @@ from ..errors import OsimParseError
 from ..model.parse import document_element, document_version
 from ..model.xmlutil import bool_of, check_known, child, describe, elements, float_of, range_of, text_of
 
-__all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file", "setup_path", "tasks_from_element"]
+__all__ = ["CoordinateTask", "TaskSet", "IKSetup", "read_task_set", "read_ik_setup", "setup_file", "setup_path", "task_weight", "tasks_from_element"]
 
 
 @dataclass(frozen=True)
@@ -73,17 +73,25 @@ def setup_path(base: Path, value: str | None) -> Path | None:
     return p if p.is_absolute() else base / p
 
 
+def task_weight(task, path, apply: bool = True) -> float:
+    """The <weight> of an IK task element (default 1); OsimParseError naming its line when the task
+    is applied and the weight negative (OpenSim 4.6 stops on it: "Illegal marker weight -5",
+    "Illegal assembly goal weight"; an unapplied task's weight is not used)."""
+    weight = float_of(task, "weight", 1.0, path)
+    if apply and weight < 0:
+        line = getattr(child(task, "weight"), "sourceline", task.sourceline)
+        raise OsimParseError(path, f"{describe(task)} has a negative <weight> {weight:g} (OpenSim refuses it too): "
+                                   "give 0 or more, or <apply>false</apply> to leave the task out", line)
+    return weight
+
+
 def tasks_from_element(element, path) -> TaskSet:
     """The TaskSet of an <IKTaskSet> element (applied marker weights, coordinate tasks)."""
     weights, coords, disabled = {}, [], []
     for task in elements(child(element, "objects")):
         name = task.get("name")
         apply = bool_of(task, "apply", True, path)
-        weight = float_of(task, "weight", 1.0, path)
-        if apply and weight < 0:  # OpenSim 4.6 stops: "Illegal marker weight -5" / "Illegal assembly goal weight"
-            line = getattr(child(task, "weight"), "sourceline", task.sourceline)
-            raise OsimParseError(path, f"{describe(task)} has a negative <weight> {weight:g} (OpenSim refuses it too): "
-                                       "give 0 or more, or <apply>false</apply> to leave the task out", line)
+        weight = task_weight(task, path, apply)
         if task.tag == "IKMarkerTask":
             if apply and weight > 0:
                 weights[name] = weight

@@ -306,6 +306,37 @@ def test_a_free_axes_sidecar_error_names_the_file(shared, tmp_path, table, words
     assert str(info.value).startswith(f"{sidecar}: ") and words in str(info.value), str(info.value)
 
 
+@pytest.mark.parametrize("options,tag", [({"uncertain": {"R.Heell": "xz"}}, "UncertainMarker"),
+                                         ({"weights": {"R.Heell": 2.0}}, "IKMarkerTask"),
+                                         ({"marker_priors": (("setup", {"R.Heell": {"class": "landmark"}}),)}, "MarkerPrior")])
+def test_a_calibration_setup_naming_a_marker_the_model_lacks(shared, tmp_path, capsys, options, tag):
+    """qa27 F4 (the other setup errors without the setup's name): a misspelt marker of the setup's
+    UncertainMarkerSet, IKTaskSet or MarkerPriorSet is named with the setup's line before any work."""
+    from osimcal import cli
+    from osimcal.calibration.calibrate import CalibrationOptions
+    from osimcal.calibration.setup import CalibrationSetup, write_setup
+
+    path = write_setup(CalibrationSetup(model_file=shared("leg39", "leg39.osim"), trial_files=(shared("leg39", "leg39_swing_short.trc"),),
+                                        height=1.26, model_height=1.8, results_directory=tmp_path / "out",
+                                        options=CalibrationOptions(**options)), tmp_path / "setup.xml")
+    line = next(i for i, row in enumerate(path.read_text().splitlines(), 1) if f'<{tag} name="R.Heell"' in row)
+    assert cli.main(["-q", "calibrate", "--setup", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f'{path}:{line}: <{tag} name="R.Heell">: no marker of that name in the model' in err and "(did you mean 'R.Heel'?)" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_calibration_setup_negative_weight_names_its_line(tmp_path):
+    from osimcal.calibration.setup import read_setup, template
+
+    text = template().replace("<IKTaskSet>\n      <objects/>", '<IKTaskSet><objects><IKMarkerTask name="a">'
+                              "<apply>true</apply>\n<weight>-2</weight></IKMarkerTask></objects>")
+    path = tmp_path / "setup.xml"
+    path.write_text(text)
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if "<weight>-2" in row)
+    _refused(path, f"{path}:{line}: ", "negative <weight> -2", error=OsimParseError, loader=read_setup)
+
+
 def test_calibrate_options_are_checked_at_the_door(shared):
     from osimcal.calibration.calibrate import CalibrationOptions
     from osimcal.calibration.run import calibrate
