@@ -191,11 +191,13 @@ class _DataLines:
     """Iterator of (line number, raw line) over the data rows, read as OpenSim reads them.
 
     Blank lines and lines with an empty first cell before the first row are skipped; the first
-    blank line after it ends the data. `ignored` counts the non-blank lines after that end."""
+    blank line after it ends the data. `ignored` counts the non-blank lines after that end,
+    `skipped` the skipped lines with more than tabs and spaces in them (first at `skipped_line`)."""
 
     def __init__(self, handle, first: int):
         self.lines = enumerate(handle, start=first)
         self.ignored, self.end_line, self.started = 0, None, False
+        self.skipped, self.skipped_line = 0, None
 
     def __iter__(self):
         return self
@@ -205,6 +207,9 @@ class _DataLines:
             text = _text(raw)
             if not self.started:
                 if text.split("\t", 1)[0] == "":
+                    if text.strip():
+                        self.skipped += 1
+                        self.skipped_line = self.skipped_line or lineno
                     continue
                 self.started = True
             if not text:
@@ -375,8 +380,15 @@ def iter_trc_chunks(path, chunk_frames: int = DEFAULT_CHUNK):
             last_time = float(chunk.times[-1])
             total += chunk.n_frames
             yield chunk
+    if total == 0 and lines.skipped:
+        raise MocapFormatError(path, f"the {lines.skipped} lines after the header start with an empty Frame# cell: "
+                                     "no data row found (OpenSim skips such lines; is the Frame# column missing?)",
+                               lines.skipped_line)
     if total == 0:
         raise MocapFormatError(path, "no data rows after the header (empty trial)", header.data_line)
+    if lines.skipped:
+        warnings.warn(f"{path}:{lines.skipped_line}: {lines.skipped} line(s) before the first data row start with an "
+                      "empty Frame# cell and are skipped, as OpenSim skips them", OsimcalWarning, stacklevel=2)
     if lines.ignored:
         warnings.warn(f"{path}:{lines.end_line}: a blank line ends the data, as in OpenSim; the {lines.ignored} "
                       "lines after it are ignored", OsimcalWarning, stacklevel=2)

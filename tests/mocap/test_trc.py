@@ -278,3 +278,20 @@ def test_rounded_times_agree_with_their_rate(shared, recwarn):
     """gait2392's 60 Hz times are rounded to 0.017 / 0.016 s steps: no rate warning."""
     assert read_trc(shared("gait2392", "subject01_walk1.trc")).rate == 60.0
     assert not [w for w in recwarn if "DataRate" in str(w.message)]
+
+
+def test_rows_with_an_empty_frame_cell_are_named(tmp_path):
+    """Lines before the first data row with an empty Frame# cell are skipped as OpenSim skips them:
+    a warning says so; when every line is such, the error says why no row was found (qa27r R5: it said
+    'no data rows after the header (empty trial)' above 151 full rows)."""
+    rows = trc_rows(np.arange(12.0).reshape(4, 3) + 100.0)
+    blank = ["\t" + r.split("\t", 1)[1] for r in rows]
+    path = tmp_path / "blank_frames.trc"
+    path.write_text(trc_text(["A"], blank))
+    with pytest.raises(MocapFormatError, match=r"blank_frames.trc:7: the 4 lines after the header start with an "
+                                               r"empty Frame# cell: no data row found"):
+        read_trc(path)
+    path.write_text(trc_text(["A"], blank[:2] + rows[2:], num_frames=4))
+    with pytest.warns(OsimcalWarning, match=r"blank_frames.trc:7: 2 line\(s\) before the first data row start with an "
+                                            "empty Frame# cell and are skipped, as OpenSim skips them"):
+        assert read_trc(path).n_frames == 2
