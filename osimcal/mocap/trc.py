@@ -343,6 +343,10 @@ def _rate_from_times(header: TrcHeader, times) -> TrcHeader:
         why = "is not a rate (> 0 Hz)"
     elif bad_rate(rate) or abs(rate - header.rate) <= RATE_TOLERANCE * rate:
         return header
+    elif abs(rate * 1000 - header.rate) <= RATE_TOLERANCE * header.rate:
+        raise MocapFormatError(header.path, f"the Time column steps by {1 / rate:.6g}, 1000 times the period of the "
+                                            f"header's DataRate={given} Hz: the times look like milliseconds; write "
+                                            "them in seconds (OpenSim would take a 1000 times slower motion)", 3)
     else:
         why = f"disagrees with the Time column (mean step {1 / rate:.6g} s, {rate:.6g} Hz)"
     warnings.warn(f"{header.path}:3: header DataRate={given} {why}; using {rate:.6g} Hz, the Time column's "

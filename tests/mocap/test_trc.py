@@ -295,3 +295,17 @@ def test_rows_with_an_empty_frame_cell_are_named(tmp_path):
     with pytest.warns(OsimcalWarning, match=r"blank_frames.trc:7: 2 line\(s\) before the first data row start with an "
                                             "empty Frame# cell and are skipped, as OpenSim skips them"):
         assert read_trc(path).n_frames == 2
+
+
+def test_a_time_column_in_milliseconds_is_bad_input(tmp_path):
+    """Times 1000 times the DataRate's period (0, 16.667, 33.333 ... at 60 Hz) are milliseconds: refused
+    (qa27 F17: read as a 0.06 Hz trial, a 3000 s motion, with only the generic rate warning)."""
+    rows = trc_rows(np.arange(30.0).reshape(10, 3) + 100.0, rate=60)
+    in_ms = ["\t".join([r.split("\t")[0], f"{float(r.split(chr(9))[1]) * 1000:.6f}", *r.split("\t")[2:]]) for r in rows]
+    path = tmp_path / "ms.trc"
+    path.write_text(trc_text(["A"], in_ms, rate=60))
+    with pytest.raises(MocapFormatError, match=r"ms.trc:3: the Time column steps by 16.6667, 1000 times the period of "
+                                               r"the header's DataRate=60 Hz: the times look like milliseconds"):
+        read_trc(path)
+    path.write_text(trc_text(["A"], rows, rate=60))
+    assert read_trc(path).rate == pytest.approx(60.0, rel=1e-3)
