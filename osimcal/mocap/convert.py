@@ -95,12 +95,14 @@ def _convert_whole(input, output, R, filter_hz, max_gap, mapping, chunk_frames, 
             raise MocapFormatError(input, f"every point is unlabelled ({', '.join(dropped)}): nothing to write "
                                           "(--keep-unlabelled writes them)")
     names = _output_names(names, mapping, str(input))
-    gaps_filled, runs = 0, sampled_runs(times, rate, str(input)) if filter_hz else None
+    use = " and ".join(w for w, on in (("gap-filled", max_gap), ("filtered", filter_hz)) if on)
+    gaps_filled, runs = 0, sampled_runs(times, rate, str(input), use) if use else None
     for m in range(positions.shape[1]):  # one marker at a time: bounded extra memory
         xyz = positions[:, m, :] @ R.T
         if max_gap:
             before = np.isnan(xyz[:, 0]).sum()
-            xyz = _fill_gaps(xyz, times, max_gap)
+            for a, b in runs:  # a gap is not filled across a hole of the time column
+                xyz[a:b] = _fill_gaps(xyz[a:b], times[a:b], max_gap)
             gaps_filled += int(before - np.isnan(xyz[:, 0]).sum())
         if filter_hz:
             xyz = lowpass(xyz, rate, filter_hz, source=str(input), runs=runs)

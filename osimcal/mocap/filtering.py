@@ -46,17 +46,17 @@ def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
-def sampled_runs(times, rate: float, source: str | None = None) -> list[tuple[int, int]]:
+def sampled_runs(times, rate: float, source: str | None = None, use: str = "filtered") -> list[tuple[int, int]]:
     """[(start, stop)] (stop exclusive) of the evenly sampled runs of `times` (N,) s at `rate` Hz:
-    split at each step longer than `HOLE_PERIODS` periods, with a warning naming `source` and the
-    times either side of each hole (at most 3 listed)."""
+    split at each step longer than `HOLE_PERIODS` periods, with a warning naming `source`, the
+    times either side of each hole (at most 3 listed) and what is done to each run on its own (`use`)."""
     t = np.asarray(times, dtype=np.float64)
     holes = np.flatnonzero(np.diff(t) > HOLE_PERIODS / rate) + 1
     if holes.size:
         shown = ", ".join(f"{t[i - 1]:.6g} -> {t[i]:.6g} s ({round((t[i] - t[i - 1]) * rate) - 1} frames)"
                           for i in holes[:3]) + (", ..." if holes.size > 3 else "")
         warnings.warn(f"{source or 'trial'}: the time column jumps {shown} at {rate:g} Hz: rows are missing there, "
-                      f"so each of the {holes.size + 1} evenly sampled runs is filtered on its own", OsimcalWarning,
+                      f"so each of the {holes.size + 1} evenly sampled runs is {use} on its own", OsimcalWarning,
                       stacklevel=2)
     edges = [0, *holes.tolist(), len(t)]
     return list(zip(edges[:-1], edges[1:]))

@@ -162,3 +162,22 @@ def test_filter_does_not_run_across_a_hole_in_the_time_column(tmp_path):
     assert np.abs(trial.positions - truth).max() < 1e-3
     across = lowpass(truth, 60.0, 6.0)  # what both did before: the two sides smeared into each other
     assert np.abs(across - truth).max() > 0.02
+
+
+def test_gap_filling_does_not_bridge_a_hole_in_the_time_column(tmp_path):
+    """convert --fill-gaps: a marker missing in the 2 frames before the hole is not interpolated from
+    the frames 1 s later (a gap at the edge of an evenly sampled run stays a gap); a gap inside a run
+    is filled from its neighbours."""
+    from osimcal.mocap import convert_trial, read_trc
+
+    path, t, truth = _hole_trial(tmp_path / "hole.trc")
+    text = path.read_text().splitlines()
+    for i in (58, 59, 30):  # rows 58-59 end the first run; 30 is inside it
+        cells = text[6 + i].split("\t")
+        text[6 + i] = "\t".join(cells[:2] + [""] * 3 + cells[5:])
+    path.write_text("\n".join(text) + "\n")
+    with pytest.warns(OsimcalWarning, match="each of the 2 evenly sampled runs is gap-filled on its own"):
+        summary = convert_trial(path, tmp_path / "g.trc", fill_gaps=5)
+    out = read_trc(tmp_path / "g.trc").positions
+    assert summary.gaps_filled == 1 and np.isnan(out[58:60, 0]).all()
+    assert np.abs(out[30, 0] - truth[30, 0]).max() < 1e-4
