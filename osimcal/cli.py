@@ -266,7 +266,7 @@ def _cmd_ik(args) -> int:
                                 progress=_frame_counter(_display(args), "IK"),
                                 constraint_weight=setup.constraint_weight if setup else float("inf"))
     inputs = [p for p in (model_path, trial_path, args.markers, args.setup, args.tasks) if p]
-    written = write_ik_outputs(model, result, output, errors, inputs=inputs)
+    written = write_ik_outputs(model, result, output, errors, inputs=inputs, overwrite=args.overwrite)
     health = result.health
     lines = _verdict_lines(health)
     if lines:
@@ -459,7 +459,7 @@ def _cmd_calibrate(args) -> int:
             else:
                 from .calibration.run import run_setup
 
-                result, written = run_setup(setup, staging, progress=display)
+                result, written = run_setup(setup, staging, progress=display, claimed=True)
     finally:
         if display is not None:
             display.close()

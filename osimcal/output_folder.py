@@ -27,7 +27,7 @@ from . import janitor
 from .atomic import refuse_overwrite_input
 from .errors import ConfigError, OsimcalWarning
 
-__all__ = ["claim_output_folder", "check_new_files", "RUN_MARKERS", "MANIFEST", "LOCK"]
+__all__ = ["claim_output_folder", "check_new_files", "RUN_MARKERS", "MANIFEST", "LOCK", "CLI", "API"]
 
 #: files that show a folder holds an osimcal run (itself or one level down, as --cross writes)
 RUN_MARKERS = ("calibration.json", "setup_calibrate.xml", "calibration_failed.txt", "report.md")
@@ -52,8 +52,15 @@ def _inside(path, folder: Path) -> bool:
     return True
 
 
-def check_output_folder(folder, *, overwrite: bool = False, inputs=()) -> None:
-    """Raise ConfigError unless `folder` may receive a new run (see the module docstring)."""
+CLI = ("choose another folder with -o", "--overwrite")
+"""How a refusal tells the user out: the command line's words (`API`: the Python API's)."""
+API = ("choose another folder", "overwrite=True")
+
+
+def check_output_folder(folder, *, overwrite: bool = False, inputs=(), words=CLI) -> None:
+    """Raise ConfigError unless `folder` may receive a new run (see the module docstring); `words`:
+    the way out the messages name (`CLI` or `API`)."""
+    another, flag = words
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"output folder {folder} is a file")
@@ -62,20 +69,20 @@ def check_output_folder(folder, *, overwrite: bool = False, inputs=()) -> None:
     if (folder / LOCK).exists():
         raise _taken(folder)
     if not overwrite:
-        raise ConfigError(f"output folder {folder} is not empty (a previous run?): choose another folder with -o, "
-                          "or pass --overwrite to replace the previous run (files it did not write are kept)")
+        raise ConfigError(f"output folder {folder} is not empty (a previous run?): {another}, "
+                          f"or pass {flag} to replace the previous run (files it did not write are kept)")
     if not _is_run(folder):
         raise ConfigError(f"output folder {folder} is not empty and holds no osimcal run (no {' / '.join(RUN_MARKERS)}): "
-                          "--overwrite replaces only a previous run; choose another folder with -o")
+                          f"{flag} replaces only a previous run; {another}")
     previous = [(folder / name).resolve() for name in _previous_run(folder)]
     inside = [str(p) for p in inputs if p is not None and any(_inside(p, entry) for entry in previous)]
     if inside:
-        raise ConfigError(f"--overwrite would delete or replace inputs of this run that the previous run wrote into {folder}: "
-                          f"{', '.join(inside)}; an input is never overwritten: write the new run to another folder with -o "
+        raise ConfigError(f"{flag} would delete or replace inputs of this run that the previous run wrote into {folder}: "
+                          f"{', '.join(inside)}; an input is never overwritten: {another} for the new run "
                           "(a setup read from there keeps its paths, relative to its own folder), or move them out first")
 
 
-def check_new_files(paths, *, overwrite: bool = False, inputs=()) -> None:
+def check_new_files(paths, *, overwrite: bool = False, inputs=(), words=CLI) -> None:
     """The same policy for a command that writes files (ik, fk, scale, convert): ConfigError
     naming the output files of `paths` (None entries ignored) that exist already, unless
     `overwrite`; an output that is one of `inputs` or a folder is refused even then. Call it
@@ -88,7 +95,7 @@ def check_new_files(paths, *, overwrite: bool = False, inputs=()) -> None:
     existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         more = f" (and {', '.join(existing[1:])})" if existing[1:] else ""
-        raise ConfigError(f"output {existing[0]}{more} exists already: choose another name, or pass --overwrite to replace it")
+        raise ConfigError(f"output {existing[0]}{more} exists already: choose another name, or pass {words[1]} to replace it")
 
 
 def _previous_run(folder: Path) -> set:
@@ -154,13 +161,13 @@ def _keep_others(folder: Path, staging: Path) -> list[str]:
 
 
 @contextlib.contextmanager
-def claim_output_folder(folder, *, overwrite: bool = False, inputs=()):
+def claim_output_folder(folder, *, overwrite: bool = False, inputs=(), words=CLI):
     """Context manager: a staging folder for a new run of `folder` (checked by `check_output_folder`),
     put in `folder`'s place when the block succeeds, with what the previous run did not write
     kept. `inputs` (paths read by the run, its setup file too) must not be entries of the previous
     run (they would be deleted or replaced); files the previous run did not write are kept."""
     folder = Path(folder)
-    check_output_folder(folder, overwrite=overwrite, inputs=inputs)
+    check_output_folder(folder, overwrite=overwrite, inputs=inputs, words=words)
     parent = folder.parent if str(folder.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -169,7 +176,7 @@ def claim_output_folder(folder, *, overwrite: bool = False, inputs=()):
     lock, made = _lock(folder)
     if not overwrite and any(p.name != LOCK for p in folder.iterdir()):  # filled since the check: another run's
         _unlock(folder, lock, made)
-        check_output_folder(folder, overwrite=overwrite, inputs=inputs)
+        check_output_folder(folder, overwrite=overwrite, inputs=inputs, words=words)
     try:
         staging = Path(janitor.create_temporary(parent, f".{folder.name}.", ".new", folder=True)[1])  # removed even if killed
     except BaseException:

@@ -10,6 +10,7 @@ and line, frame and marker they know.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 
 import numpy as np
@@ -31,6 +32,8 @@ __all__ = [
     "first_nonincreasing",
     "bad_rate",
     "duplicates",
+    "check_trial_names",
+    "check_distinct_files",
     "bad_range",
     "marker_cloud_ratio",
     "marker_units_problem",
@@ -225,6 +228,31 @@ def duplicates(names) -> list[str]:
     for name in names:
         (dups if name in seen else seen).add(name)
     return sorted(dups)
+
+
+def check_trial_names(names) -> None:
+    """ConfigError naming the first trial name that cannot name files inside an output folder (its
+    outputs are NAME_ik.mot ...): not a non-empty string, a path separator or control character in
+    it, or only dots. A trial file's stem is never refused."""
+    for name in names:
+        bad = not isinstance(name, str) or not name.strip(".") or any(c in "/\\" or ord(c) < 32 for c in name)
+        if bad:
+            raise ConfigError(f"trial name {name!r} cannot name output files: a trial's name has no '/', '\\', "
+                              "control character or only dots (its outputs are NAME_ik.mot ... inside the output folder)")
+
+
+def check_distinct_files(paths, what: str = "trial") -> None:
+    """ConfigError naming a file given twice among `paths` (the same file by another name too);
+    None entries ignored."""
+    seen = {}
+    for path in paths:
+        if path is None:
+            continue
+        key = os.path.normcase(os.path.realpath(os.fspath(path)))
+        if key in seen:
+            same = "" if str(seen[key]) == str(path) else f" (as {seen[key]})"
+            raise ConfigError(f"{what} file {path} is given twice{same}: each {what} is one file")
+        seen[key] = path
 
 
 def check_time_range(start, end, names=("start", "end")) -> None:

@@ -20,11 +20,13 @@ from ..mesh.lookup import copy_model_meshes
 from ..model.parse import model_element, model_from_tree
 from ..model.xmlutil import child, elements
 from ..model.write import write_model
+from ..output_folder import API, claim_output_folder
+from ..validate import check_trial_names
 from .calibrate import PRIOR_SET_SHARE, CalibrationResult
 from .geometry import location_in_frame, segment_lengths
 from .setup import setup_inputs, write_setup
 
-__all__ = ["calibrated_document_model", "write_calibration", "result_summary"]
+__all__ = ["calibrated_document_model", "write_calibration", "write_calibration_files", "result_summary"]
 
 
 def _factor(value):
@@ -121,25 +123,53 @@ def result_summary(result: CalibrationResult, *, inputs: dict | None = None) -> 
 
 
 def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None = None, input_files=(), mass=None,
-                      model_name: str | None = None) -> list[Path]:
-    """Write every output of a calibration into `outdir`; returns the paths written. A result whose
-    inputs were files (`result.setup`) records them in calibration.json and setup_calibrate.xml
-    (so a rerun or a report finds them), and its mass scales the model, unless `inputs` / `mass`
-    are given."""
+                      model_name: str | None = None, overwrite: bool = False) -> list[Path]:
+    """Write every output of a calibration into `outdir` as the CLI's `calibrate -o` does (Python
+    API); returns the paths written. `outdir` must be new or empty: one holding a previous run is
+    replaced (that whole run; files it did not write are kept) only with `overwrite`, and any
+    other non-empty folder is refused (ConfigError, before anything is written). The result's input
+    files (model, trials, static: `result.setup`, the trials' IK) and `input_files` are never
+    overwritten. A result whose inputs were files records them in calibration.json and
+    setup_calibrate.xml (so a rerun or a report finds them), and its mass scales the model, unless
+    `inputs` / `mass` are given."""
     outdir = Path(outdir)
+    check_trial_names(result.ik)  # before the folder is made
+    protected = _input_files(result, input_files)
+    with claim_output_folder(outdir, overwrite=overwrite, inputs=protected, words=API) as staging:
+        written = write_calibration_files(result, staging, inputs=inputs, input_files=input_files, mass=mass,
+                                          model_name=model_name)
+    return [outdir / Path(p).relative_to(staging) for p in written]
+
+
+def _input_files(result: CalibrationResult, input_files=()) -> list:
+    """The files a calibration's outputs must never replace: `input_files`, the setup's files, the
+    generic model's, and those its trials' IK were computed from."""
+    files = [*input_files, *(setup_inputs(result.setup)[1] if result.setup is not None else ()), result.generic.path]
+    return [p for p in files + [f for r in result.ik.values() for f in r.inputs] if p is not None]
+
+
+def write_calibration_files(result: CalibrationResult, outdir, *, inputs: dict | None = None, input_files=(), mass=None,
+                            model_name: str | None = None) -> list[Path]:
+    """`write_calibration` into a folder already taken for this run (`claim_output_folder`: the
+    CLI's staging folder), with no check of what is there; the trials' names are checked
+    (`check_trial_names`), so that no file lands outside `outdir`."""
+    outdir = Path(outdir)
+    check_trial_names(result.ik)
     outdir.mkdir(parents=True, exist_ok=True)
     setup = result.setup
     if setup is not None:
-        recorded, files = setup_inputs(setup)
-        inputs, input_files = recorded if inputs is None else inputs, input_files or files
+        recorded = setup_inputs(setup)[0]
+        inputs = recorded if inputs is None else inputs
         mass = setup.mass if mass is None else mass
+    input_files = _input_files(result, input_files)
     stem = model_name or (Path(result.generic.path).stem if result.generic.path else "model")
     written = []
     calibrated = calibrated_document_model(result, mass=mass)
     written.append(write_model(calibrated, outdir / f"{stem}_calibrated.osim", inputs=input_files))
     written += copy_model_meshes(result.generic, outdir)  # the calibrated model renders from outdir
     for name, r in result.ik.items():
-        written += write_ik_outputs(result.model, r, outdir / f"{name}_ik.mot", outdir / f"{name}_marker_errors.sto", inputs=input_files)
+        written += write_ik_outputs(result.model, r, outdir / f"{name}_ik.mot", outdir / f"{name}_marker_errors.sto",
+                                    inputs=input_files)
     summary = result_summary(result, inputs=inputs)
     path = outdir / "calibration.json"
     with atomic_write(path, inputs=input_files) as handle:

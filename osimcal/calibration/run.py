@@ -8,13 +8,14 @@ import warnings
 from pathlib import Path
 
 from ..errors import ConfigError, OsimcalWarning
-from ..mocap import check_vertical, lowpass, read_markers, sampled_runs
+from ..ik.run import ROTATE_IN_MEMORY
+from ..mocap import MarkerTrajectories, check_vertical, lowpass, read_markers, sampled_runs
 from ..mocap.convert import NOMINAL_HEIGHT_M
 from ..model import load_model
 from ..health import empty_frames_text
-from ..validate import check_height, check_options, check_subject, check_trial_size
+from ..validate import check_distinct_files, check_height, check_options, check_subject, check_trial_names, check_trial_size
 from .calibrate import CalibrationOptions, CalibrationResult, calibrate_trials
-from .output import write_calibration
+from .output import write_calibration, write_calibration_files
 from .setup import CalibrationSetup, check_setup
 
 __all__ = ["calibrate", "run_setup", "trial_names", "static_name", "prepare_trial"]
@@ -29,12 +30,14 @@ def _distinct(name: str, taken) -> str:
 
 
 def trial_names(trials) -> list[str]:
-    """Distinct names of trial files: their stems; a stem that two trials share is prefixed by each
-    one's folder name (a/walk.trc, b/walk.trc -> a_walk, b_walk), then numbered. They name the
-    trials' outputs (NAME_ik.mot ...) and their entries in calibration.json."""
-    stems = [Path(t).stem for t in trials]
+    """Distinct names of trial files (or of MarkerTrajectories, by their source file; 'trial' when
+    built in memory): their stems; a stem that two trials share is prefixed by each one's folder
+    name (a/walk.trc, b/walk.trc -> a_walk, b_walk), then numbered. They name the trials' outputs
+    (NAME_ik.mot ...) and their entries in calibration.json."""
+    paths = [Path(t.source or "trial") if isinstance(t, MarkerTrajectories) else Path(t) for t in trials]
+    stems = [p.stem for p in paths]
     names = []
-    for path, stem in zip(trials, stems):
+    for path, stem in zip(paths, stems):
         folder = Path(path).resolve().parent.name
         names.append(_distinct(f"{folder}_{stem}" if stems.count(stem) > 1 and folder else stem, names))
     return names
@@ -97,12 +100,15 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     Parameters
     ----------
     model : `Model` or .osim path (generic, unscaled).
-    trials : .trc/.c3d paths (named by `trial_names`) or {name: MarkerTrajectories}.
+    trials : a .trc/.c3d path, a list of paths or MarkerTrajectories (named by `trial_names`; a file
+        given twice is refused), or {name: MarkerTrajectories} (names fit for file names:
+        `osimcal.validate.check_trial_names`).
     static : optional static trial (path or MarkerTrajectories).
     markers : MarkerSet .xml to attach when `model` is a path.
     height, mass : subject height (m: the cross-check of the starting scale and the anthropometric
         prior), and mass (kg, for writing).
-    rotate : lab-to-model axes ('zup', 'none', 9 numbers) of trials given as paths;
+    rotate : lab-to-model axes ('zup', 'none', 9 numbers) of trials given as paths; ValueError
+        with a trial or static given as MarkerTrajectories (read it rotated instead);
     filter_hz : marker low-pass cut-off (Hz), applied to every trial.
     options : `CalibrationOptions`. When it names no uncertain markers and the model has a
         ``<model>_free_axes.json`` beside it, the markers and free axes declared there are used;
@@ -120,7 +126,9 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
 
     check_subject(height, mass, filter_hz)
     check_options(options)
+    trials = [trials] if isinstance(trials, (str, Path)) else trials if isinstance(trials, dict) else list(trials)
     given = _given_files(model, markers, trials, static)
+    trials = _named_trials(trials, static, rotate)
     given_options = options
     if isinstance(model, (str, Path)):
         model = load_model(model, markers=markers)
@@ -129,8 +137,6 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     if model_height is not None:
         model_height = check_height(model_height, "model height")
     options = _with_model_files(options, model)
-    if not isinstance(trials, dict):
-        trials = dict(zip(trial_names(trials), trials))
     named = {name: prepare_trial(trial, rotate=rotate, filter_hz=filter_hz) for name, trial in trials.items()}
     static_named = None
     if static is not None:
@@ -156,6 +162,23 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     return result
 
 
+def _named_trials(trials, static, rotate) -> dict:
+    """{name: trial (path or MarkerTrajectories)} of `calibrate`'s `trials`, checked: names that can
+    name files inside the output folder, no file given twice, no rotation of trials in memory."""
+    if not isinstance(trials, dict):
+        wrong = [t for t in trials if not isinstance(t, (str, Path, MarkerTrajectories))]
+        if wrong:
+            raise ConfigError(f"trials must be .trc/.c3d paths, MarkerTrajectories or {{name: MarkerTrajectories}}, "
+                              f"got a {type(wrong[0]).__name__}")
+        check_distinct_files([t for t in trials if not isinstance(t, MarkerTrajectories)])
+        trials = dict(zip(trial_names(trials), trials))
+    check_trial_names(trials)
+    in_memory = [t for t in (*trials.values(), static) if isinstance(t, MarkerTrajectories)]
+    if rotate is not None and in_memory:
+        raise ValueError(ROTATE_IN_MEMORY)
+    return trials
+
+
 def _given_files(model, markers, trials, static) -> dict | None:
     """The `CalibrationSetup` file fields of `calibrate`'s arguments, or None when one of them is
     not a file (a model built in memory, trials given as MarkerTrajectories or named by the caller)."""
@@ -170,8 +193,12 @@ def _given_files(model, markers, trials, static) -> dict | None:
             "static_file": Path(static) if static is not None else None}
 
 
-def run_setup(setup: CalibrationSetup, outdir=None, progress=None) -> tuple[CalibrationResult, list[Path]]:
-    """Run a calibration setup and write everything into `outdir` (or its results_directory)."""
+def run_setup(setup: CalibrationSetup, outdir=None, progress=None, *, overwrite: bool = False,
+              claimed: bool = False) -> tuple[CalibrationResult, list[Path]]:
+    """Run a calibration setup and write everything into `outdir` (or its results_directory), as
+    `write_calibration` does (`overwrite`: replace a previous run there); `claimed`: `outdir` is a
+    folder already taken for this run (`claim_output_folder`, the CLI's staging folder), written
+    into as it is (`write_calibration_files`)."""
     check_setup(setup)
     outdir = Path(outdir or setup.results_directory or "calibration_out")
     setup = dataclasses.replace(setup, results_directory=outdir)
@@ -180,5 +207,6 @@ def run_setup(setup: CalibrationSetup, outdir=None, progress=None) -> tuple[Cali
                        mass=setup.mass, rotate=setup.lab_axes, filter_hz=setup.filter_cutoff, options=setup.options,
                        progress=progress, model_height=setup.model_height, geometry=setup.geometry)
     result.setup = setup
-    written = write_calibration(result, outdir)
-    return result, written
+    if claimed:
+        return result, write_calibration_files(result, outdir)
+    return result, write_calibration(result, outdir, overwrite=overwrite)

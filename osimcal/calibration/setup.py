@@ -21,7 +21,7 @@ from ..errors import ConfigError, OsimParseError, did_you_mean
 from ..ik.setup import task_weight
 from ..model.parse import document_element
 from ..model.xmlutil import check_known, child, describe, elements, float_of, range_of, text_of
-from ..validate import check_options, check_subject
+from ..validate import check_distinct_files, check_options, check_subject
 from .anthropometry import MODES
 from .calibrate import CalibrationOptions
 from .priors import as_spec
@@ -359,5 +359,6 @@ def _check_setup(setup: CalibrationSetup) -> None:
     for p in (setup.model_file, setup.marker_set_file, setup.static_file, *setup.trial_files):
         if p is not None and not Path(p).exists():
             raise ConfigError(f"file not found: {p}")
+    check_distinct_files(setup.trial_files)
     check_subject(setup.height, setup.mass, setup.filter_cutoff)
     check_options(setup.options)

@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import refuse_overwrite_input
+from ..atomic import distinct_outputs, refuse_overwrite_input
 from ..errors import ConfigError, OsimcalWarning, did_you_mean
 from ..health import empty_frames_text, frame_runs, root_tilt, runs_text
 from ..kinematics.motion import coordinates_from_motion, write_coordinates
 from ..mocap import MarkerTrajectories, check_vertical, read_markers, read_motion, write_motion
 from ..mocap.convert import NOMINAL_HEIGHT_M
+from ..output_folder import API, check_new_files
 from ..validate import check_trial_size
 from .setup import CoordinateTask
 from .solver import SETTINGS, IKProblem, marker_errors
@@ -49,6 +50,8 @@ class IKResult:
     undetermined {coordinate: (N,) bool}: the frames where a coordinate that the tracked markers
     move is moved by none with data (failed frames not counted): there it is held at its last
     determined value, or its default (`osimcal.ik.coverage.hold`), not measured.
+    inputs: the files it was computed from (the trial's, a coordinate file), which `write_ik_outputs`
+    never overwrites.
     """
 
     times: np.ndarray
@@ -66,6 +69,7 @@ class IKResult:
     tilt_deg: np.ndarray | None = None
     empty_frames: tuple = (0, 0)
     undetermined: dict = field(default_factory=dict)
+    inputs: tuple = ()
 
     @property
     def health(self) -> dict:
@@ -305,8 +309,8 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     if not isinstance(trial, MarkerTrajectories):
         trial = read_markers(trial, rotate=rotate)
     elif rotate is not None:
-        raise ValueError("rotate applies to a trial read from a path: rotate a MarkerTrajectories when reading it "
-                         "(osimcal.mocap.read_markers(path, rotate=...))")
+        raise ValueError(ROTATE_IN_MEMORY)
+    inputs = _input_files(trial, coordinate_file)
     if not quiet:
         check_trial_size(model, trial)
         check_vertical(trial, NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
@@ -350,7 +354,18 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     root, tilt = root_tilt(model, q)
     return IKResult(trial.times.copy(), q, tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, solution.cost, solution.iterations, tuple(notes),
-                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty, undetermined)
+                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty, undetermined, inputs)
+
+
+ROTATE_IN_MEMORY = ("rotate applies to a trial read from a path: rotate a MarkerTrajectories when reading it "
+                    "(osimcal.mocap.read_markers(path, rotate=...))")
+"""The ValueError of a rotation asked for a trial given in memory (`inverse_kinematics`, `calibrate`)."""
+
+
+def _input_files(trial: MarkerTrajectories, coordinate_file) -> tuple:
+    """The files an IK reads: the trial's (its source, when that is a file) and the coordinate file."""
+    files = [Path(trial.source)] if trial.source and Path(trial.source).is_file() else []
+    return tuple(files + ([Path(coordinate_file)] if coordinate_file is not None else []))
 
 
 def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
@@ -368,11 +383,16 @@ def write_marker_errors(path, result: IKResult, *, inputs=()) -> None:
     write_motion(path, result.times, columns, values, in_degrees=False, name="Marker errors")
 
 
-def write_ik_outputs(model, result: IKResult, motion_path, errors_path=None, *, inputs=()) -> list[Path]:
+def write_ik_outputs(model, result: IKResult, motion_path, errors_path=None, *, inputs=(),
+                     overwrite: bool = False) -> list[Path]:
     """Write an IK result as the CLI's `ik` does (`osimcal.write_ik`): the coordinates as an
     OpenSim .mot at `motion_path` (rotational in degrees, every model coordinate) and, when
-    `errors_path` is given, the marker errors .sto (`write_marker_errors`); `inputs`: paths
-    never to overwrite. Returns the paths written."""
+    `errors_path` is given, the marker errors .sto (`write_marker_errors`). Never onto the model's
+    file, the result's inputs (its trial) or `inputs`; an existing output is replaced only with
+    `overwrite` (ConfigError naming it otherwise, before anything is written). Returns the paths written."""
+    inputs = [*inputs, *result.inputs, getattr(model, "path", None)]
+    distinct_outputs({"the motion": motion_path, "the marker errors": errors_path})
+    check_new_files([motion_path, errors_path], overwrite=overwrite, inputs=inputs, words=API)
     write_coordinates(motion_path, model, result.times, result.q, inputs=inputs)
     written = [Path(motion_path)]
     if errors_path is not None:

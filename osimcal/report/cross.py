@@ -41,7 +41,7 @@ def run_cross(setup, outdir=None, progress=None) -> list[Path]:
         say(f"cross: calibration on {name} ({names.index(name) + 1}/{len(names)})")
         one = dataclasses.replace(setup, trial_files=(trial,), results_directory=folder)
         try:
-            _, files = run_setup(one, folder, progress=progress)
+            _, files = run_setup(one, folder, progress=progress, claimed=True)
         except OsimcalError as exc:
             warnings.warn(f"calibration on {name} failed: {exc}", OsimcalWarning, stacklevel=2)
             with atomic_write(folder / FAILED) as handle:

@@ -17,6 +17,7 @@ from osimcal.cli import main
 from osimcal.errors import ConfigError, OsimcalWarning
 from osimcal.mocap import match_markers, read_markers, read_motion
 from osimcal.mesh import find_model_meshes
+from osimcal.mesh.lookup import copy_model_meshes
 from osimcal.model import load_model
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
@@ -93,7 +94,8 @@ def test_calibrated_wholebody_loads_in_opensim(osim, tmp_path):
 
 
 def test_outputs_written_beside_the_generic_model_keep_its_meshes(tmp_path):
-    """Writing a calibration into the generic model's own folder: its Geometry is left as it is."""
+    """Writing a calibration into the generic model's own folder is refused, as the CLI refuses a
+    non-empty folder (qa27 F1); the meshes copied beside the generic model leave its Geometry as it is."""
     shutil.copytree(MODELS / "osim" / "Geometry", tmp_path / "Geometry")
     shutil.copy(MODELS / "osim" / "wholebody.osim", tmp_path / "wholebody.osim")
     before = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "Geometry").iterdir()}
@@ -102,8 +104,10 @@ def test_outputs_written_beside_the_generic_model_keep_its_meshes(tmp_path):
         warnings.simplefilter("ignore", OsimcalWarning)
         result = calibrate(tmp_path / "wholebody.osim", list(setup.trial_files[:1]), height=setup.height, rotate="zup",
                            options=CalibrationOptions(frames=10, max_iterations=1, polish_frames=0))
-    written = write_calibration(result, tmp_path)
-    assert not [p for p in written if p.parent.name == "Geometry"]
+    with pytest.raises(ConfigError, match=f"output folder {tmp_path} is not empty"):
+        write_calibration(result, tmp_path, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Geometry", "wholebody.osim"]
+    assert not copy_model_meshes(result.generic, tmp_path)
     assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "Geometry").iterdir()} == before
 
 

@@ -74,8 +74,8 @@ def fast_calibrations(**options):
     options = {"max_iterations": 2, "polish_frames": 0, **options}
     real = run_module.run_setup
 
-    def fast(setup, outdir=None, progress=None):
-        return real(dataclasses.replace(setup, options=dataclasses.replace(setup.options, **options)), outdir, progress)
+    def fast(setup, outdir=None, progress=None, **kw):
+        return real(dataclasses.replace(setup, options=dataclasses.replace(setup.options, **options)), outdir, progress, **kw)
 
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(run_module, "run_setup", fast)
