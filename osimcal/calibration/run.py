@@ -164,7 +164,8 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
 
 def _named_trials(trials, static, rotate) -> dict:
     """{name: trial (path or MarkerTrajectories)} of `calibrate`'s `trials`, checked: names that can
-    name files inside the output folder, no file given twice, no rotation of trials in memory."""
+    name files inside the output folder, no file or MarkerTrajectories given twice (parts of one
+    trial, `between`, are distinct trials), no rotation of trials in memory."""
     if not isinstance(trials, dict):
         wrong = [t for t in trials if not isinstance(t, (str, Path, MarkerTrajectories))]
         if wrong:
@@ -173,6 +174,10 @@ def _named_trials(trials, static, rotate) -> dict:
         check_distinct_files([t for t in trials if not isinstance(t, MarkerTrajectories)])
         trials = dict(zip(trial_names(trials), trials))
     check_trial_names(trials)
+    objects = {}
+    for name, trial in trials.items():
+        if isinstance(trial, MarkerTrajectories) and objects.setdefault(id(trial), name) != name:
+            raise ConfigError(f"trials {objects[id(trial)]!r} and {name!r} are the same MarkerTrajectories: each trial is given once")
     in_memory = [t for t in (*trials.values(), static) if isinstance(t, MarkerTrajectories)]
     if rotate is not None and in_memory:
         raise ValueError(ROTATE_IN_MEMORY)

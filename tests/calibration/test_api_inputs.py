@@ -110,7 +110,7 @@ def test_calibrate_takes_one_path_or_trajectories_as_inverse_kinematics_does(arm
 def test_a_trial_name_that_would_leave_the_output_folder_is_refused(arm, calibrated, tmp_path, name):
     trial = osimcal.read_markers(arm[1])
     with pytest.raises(ConfigError, match=f"trial name {name!r}".replace("\\", "\\\\")):
-        _calibrate(arm[0], {name: trial, "fine": trial})
+        _calibrate(arm[0], {name: trial, "fine": trial.between(None, 0.5)})
     renamed = dataclasses.replace(calibrated, ik={name: calibrated.ik["arm26_elbow_flex"]})  # built by hand
     out = tmp_path / "a" / "b" / "out"
     with pytest.raises(ConfigError, match="cannot name output files"):
@@ -136,6 +136,12 @@ def test_a_trial_file_given_twice_is_refused(arm, tmp_path, capsys):
     for twice in ([trial, trial], [trial, link]):
         with pytest.raises(ConfigError, match=f"trial file {twice[1]} is given twice"):
             _calibrate(model, twice)
+    read = osimcal.read_markers(trial)
+    for twice in ({"a": read, "b": read}, [read, read]):
+        with pytest.raises(ConfigError, match="trials '.+' and '.+' are the same MarkerTrajectories: each trial is given once"):
+            _calibrate(model, twice)
+    halves = _calibrate(model, {"first": read.between(None, 0.5), "second": read.between(0.5, None)})  # parts of one file
+    assert list(halves.ik) == ["first", "second"]
     out = tmp_path / "out"
     assert cli.main(["-q", "calibrate", str(model), str(trial), str(trial), "-o", str(out)]) == 2
     assert f"trial file {trial} is given twice" in capsys.readouterr().err and not out.exists()
