@@ -198,9 +198,10 @@ def frame_runs(mask) -> list:
 def off_markers_and_frames(result) -> dict:
     """Where an `IKResult`'s markers and frames are off (`MARKER_OFF`, `FRAME_OFF`), as plain data:
     {"markers": {name: {"frames": n, "span": [first, last], "error_m": mean error where off,
-    "others_m": mean frame median there}}, "frames": n off (either rule), "spans": [[first, last],
-    ...], "rms_m": mean RMS of the off frames, "typical_rms_m": median frame RMS}. Frames are
-    the result's rows; failed frames are never off."""
+    "others_m": mean frame median there, "at_origin": n of those frames whose sample is (0, 0, 0)}},
+    "frames": n off (either rule), "spans": [[first, last], ...], "rms_m": mean RMS of the off
+    frames, "typical_rms_m": median frame RMS}. Frames are the result's rows; failed frames are
+    never off."""
     errors = np.array(result.errors, dtype=float)
     ok = ~np.asarray(result.failed, dtype=bool)
     errors[~ok] = np.nan
@@ -213,11 +214,14 @@ def off_markers_and_frames(result) -> dict:
     ratio, floor = MARKER_OFF
     off = seen & (filled > np.maximum(ratio * median[:, None], floor))
     names = getattr(result, "marker_names", None) or [f"marker {k}" for k in range(errors.shape[1])]
+    at_origin = getattr(result, "at_origin", None)
+    at_origin = np.zeros_like(off) if at_origin is None else np.asarray(at_origin, dtype=bool)
     markers = {}
     for k in np.flatnonzero(off.any(axis=0)):
         rows = off[:, k]
         markers[str(names[k])] = {"frames": int(rows.sum()), "span": [int(np.flatnonzero(rows)[0]), int(np.flatnonzero(rows)[-1])],
-                                  "error_m": float(filled[rows, k].mean()), "others_m": float(median[rows].mean())}
+                                  "error_m": float(filled[rows, k].mean()), "others_m": float(median[rows].mean()),
+                                  "at_origin": int((rows & at_origin[:, k]).sum())}
     ratio, floor = FRAME_OFF
     frames = off.any(axis=1) | (ok & (rms > max(ratio * typical, floor)))
     return {"markers": markers, "frames": int(frames.sum()), "spans": [list(r) for r in frame_runs(frames)],
@@ -240,8 +244,20 @@ def _off_markers_text(name: str, markers: dict, frames: int) -> str:
     if len(order) > 1:
         text += "; also off: " + ", ".join(f"{m} ({markers[m]['frames']} frames, {markers[m]['span'][0]}-{markers[m]['span'][1]}, "
                                            f"{1000 * markers[m]['error_m']:.0f} mm)" for m in order[1:6]) + (", ..." if len(order) > 6 else "")
-    return (text + f": it no longer follows the subject (lost, stuck, a gap filled by holding its last value, labels swapped in "
-            f"those frames?) or drags the pose of the others; drop it (--weight {order[0]}=0) or fix its gap or labels")
+    text += (f": it no longer follows the subject (lost, stuck, a gap filled by holding its last value, labels swapped in "
+             f"those frames?) or drags the pose of the others; drop it (--weight {order[0]}=0) or fix its gap or labels")
+    return text + _at_origin_text(markers)
+
+
+def _at_origin_text(markers: dict) -> str:
+    """'; the samples of R.ASIS in 10 of its 10 off frames are exactly (0, 0, 0) ...' for the off
+    markers ({name: entry of `off_markers_and_frames`}) with samples at the lab origin; '' if none."""
+    zero = [m for m in markers if markers[m].get("at_origin")]
+    if not zero:
+        return ""
+    where = ", ".join(f"{m} in {markers[m]['at_origin']} of its {markers[m]['frames']} off frames" for m in zero[:6])
+    return (f"; the samples of {where}{', ...' if len(zero) > 6 else ''} are exactly (0, 0, 0), the lab origin: missing "
+            "samples written as zeros? blank them in the file (empty cells or NaN) so that they are gaps, not data")
 
 
 def _off_markers_check(trials: dict) -> dict:

@@ -117,7 +117,8 @@ def test_a_marker_is_off_where_it_is_far_beyond_its_frame_s_others():
     errors[9] = np.nan
     failed = np.arange(100) == 9
     found = off_markers_and_frames(_IK(errors, failed))
-    assert found["markers"] == {"marker 0": {"frames": 3, "span": [2, 4], "error_m": pytest.approx(0.150), "others_m": pytest.approx(0.005)}}
+    assert found["markers"] == {"marker 0": {"frames": 3, "span": [2, 4], "error_m": pytest.approx(0.150), "others_m": pytest.approx(0.005),
+                                            "at_origin": 0}}
     assert found["frames"] == 4 and found["spans"] == [[2, 4], [8, 8]] and found["typical_rms_m"] == pytest.approx(0.005)
     health = ik_health(_IK(errors, failed))
     assert health["trustworthy"] and "marker 0 is off in 3 of 100 frames (frames 2-4)" in health["checks"]["off_markers"]["caution"]

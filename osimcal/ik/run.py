@@ -52,6 +52,8 @@ class IKResult:
     determined value, or its default (`osimcal.ik.coverage.hold`), not measured.
     inputs: the files it was computed from (the trial's, a coordinate file), which `write_ik_outputs`
     never overwrites.
+    at_origin (N, K) bool: samples exactly at the lab origin (0, 0, 0), as some exporters write a
+    missing sample (read as data, as OpenSim reads them; the health check names them when off).
     """
 
     times: np.ndarray
@@ -70,6 +72,7 @@ class IKResult:
     empty_frames: tuple = (0, 0)
     undetermined: dict = field(default_factory=dict)
     inputs: tuple = ()
+    at_origin: np.ndarray | None = None
 
     @property
     def health(self) -> dict:
@@ -354,7 +357,8 @@ def inverse_kinematics(model, trial, weights=None, *, start=None, end=None, coor
     root, tilt = root_tilt(model, q)
     return IKResult(trial.times.copy(), q, tuple(model.marker_names[k] for k in problem.markers), errors,
                     problem.weights, failed, solution.cost, solution.iterations, tuple(notes),
-                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty, undetermined, inputs)
+                    solution.unsettled & ~failed, solution.jumps & ~failed, root, tilt, empty, undetermined, inputs,
+                    (problem.targets == 0.0).all(axis=2))
 
 
 ROTATE_IN_MEMORY = ("rotate applies to a trial read from a path: rotate a MarkerTrajectories when reading it "

@@ -203,6 +203,7 @@ def test_a_marker_that_stops_following_the_subject_is_named(capsys, posed_walk, 
     assert code == EXIT_NOT_TRUSTWORTHY, out + err
     assert "NOT TRUSTWORTHY" in out + err and "IK: marker R.Toe.Tip is off in" in out + err
     assert "--weight R.Toe.Tip=0" in out + err
+    assert "(0, 0, 0)" not in out + err  # a frozen marker is not a zero written for a missing sample
     code, out, err = _run(capsys, "ik", model, stuck, "-o", tmp_path / "without.mot", "--weight", "R.Toe.Tip=0")
     assert code == 0, out + err
     out_dir = tmp_path / "cal"
@@ -211,6 +212,30 @@ def test_a_marker_that_stops_following_the_subject_is_named(capsys, posed_walk, 
     health = json.loads((out_dir / "calibration.json").read_text())["health"]
     assert any(p.startswith("trial stuck: marker R.Toe.Tip is off in") for p in health["problems"]), health["problems"]
     assert "R.Toe.Tip" in health["checks"]["off_markers"]["markers"]["trial stuck"]
+
+
+def _zero(marker, frames):
+    def change(x, names):
+        x[frames, names.index(marker)] = 0.0
+    return change
+
+
+def test_a_marker_written_as_zeros_where_missing_is_named_so(capsys, posed_walk, tmp_path):
+    """qa27r R6: an exporter writing a missing sample as 0 0 0 (read as data at the lab origin, as
+    OpenSim reads it): R.ASIS so in 12 of 211 frames exits 3 naming the zeros as the likely cause;
+    in 3 frames it passes with a caution saying the same."""
+    model, trial = posed_walk
+    zeros = _write(trial, tmp_path / "zeros.trc", _zero("R.ASIS", slice(60, 72)))
+    code, out, err = _run(capsys, "ik", model, zeros, "-o", tmp_path / "zeros.mot")
+    assert code == EXIT_NOT_TRUSTWORTHY, out + err
+    assert ("the samples of R.ASIS in 12 of its 12 off frames are exactly (0, 0, 0), the lab origin: missing samples "
+            "written as zeros?") in out + err
+    health = inverse_kinematics(load_model(model), read_trc(zeros), quiet=True).health
+    assert health["checks"]["off_markers"]["markers"]["IK"]["R.ASIS"]["at_origin"] == 12
+    few = _write(trial, tmp_path / "zeros3.trc", _zero("R.ASIS", slice(60, 63)))
+    health = inverse_kinematics(load_model(model), read_trc(few), quiet=True).health
+    assert health["trustworthy"], health["problems"]
+    assert "R.ASIS in 3 of its 3 off frames are exactly (0, 0, 0)" in health["checks"]["off_markers"]["caution"]
 
 
 def test_a_short_burst_of_swapped_labels_counts_against_the_failed_frames(capsys, posed_walk, tmp_path):
