@@ -130,9 +130,9 @@ def _weights_over(base, marker_names, items) -> dict | None:
     return {**weights, **given}
 
 
-def _check_tracked(weights, model, trial, source: str, need: int = 3) -> None:
+def _check_tracked(weights, model, trial, source: str, need: int = 3, why: str = "") -> None:
     """ConfigError naming `source` when `weights` leave fewer than `need` markers of both the model
-    and `trial` (a `MarkerTrajectories`) tracked, while more are there to track."""
+    and `trial` (a `MarkerTrajectories`) tracked, while more are there to track; `why` is appended."""
     from .errors import ConfigError
 
     common = [n for n in model.marker_names if n in set(trial.names)]
@@ -141,7 +141,7 @@ def _check_tracked(weights, model, trial, source: str, need: int = 3) -> None:
     if len(tracked) < need:
         listed = f" ({', '.join(tracked)})" if tracked else ""
         raise ConfigError(f"{source} leaves {len(tracked)} tracked marker{'s' * (len(tracked) != 1)}{listed} "
-                          f"of the {len(common)} the model and {trial.source or 'the trial'} share; IK needs {need}")
+                          f"of the {len(common)} the model and {trial.source or 'the trial'} share; IK needs {need}{why}")
 
 
 def _cmd_fk(args) -> int:
@@ -253,10 +253,17 @@ def _cmd_ik(args) -> int:
     model = load_model(model_path, markers=args.markers)
     task_set, task_source = (read_task_set(args.tasks), args.tasks) if args.tasks else (setup.tasks if setup else None, args.setup)
     base = task_set.marker_weights if task_set is not None and task_set.marker_weights else None
+    misnamed = task_set.misnamed_markers(model.marker_names, model_path) if base else []
+    for text in misnamed:  # OpenSim 4.6's IK tool ignores such a task silently
+        warnings.warn(f"{text}: ignored, as OpenSim's IK tool ignores it (a model marker without an applied task "
+                      "is not tracked)", OsimcalWarning, stacklevel=1)
+    if base:
+        base = {n: w for n, w in base.items() if n in model.marker_names}
     weights = _weights_over(base, model.marker_names, args.weight)
     trial = read_markers(trial_path, rotate=args.rotate, strip_prefix=not args.keep_prefix)
     if weights is not None:
-        _check_tracked(weights, model, trial, "--weight" if args.weight else f"{task_source}: <IKTaskSet>")
+        _check_tracked(weights, model, trial, "--weight" if args.weight else f"{task_source}: <IKTaskSet>",
+                       why="".join(f"; {t}" for t in misnamed))
     tasks = task_set.coordinate_tasks if task_set else ()
     coordinate_file = setup_file(setup, "coordinate_file") if setup else None
     check_new_files([output, errors], overwrite=args.overwrite,  # after the inputs' own checks: their errors come first

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from ..errors import OsimParseError
+from ..errors import OsimParseError, did_you_mean
 from ..model.parse import document_element, document_version
 from ..model.xmlutil import bool_of, check_known, child, describe, elements, float_of, range_of, text_of
 
@@ -32,11 +32,20 @@ class CoordinateTask:
 
 @dataclass(frozen=True)
 class TaskSet:
-    """Applied marker weights (name -> weight) and coordinate tasks of an IKTaskSet."""
+    """Applied marker weights (name -> weight) and coordinate tasks of an IKTaskSet; marker_where:
+    {name: "FILE:LINE"} of the applied marker tasks (for messages)."""
 
     marker_weights: dict = field(default_factory=dict)
     coordinate_tasks: tuple = ()
     disabled_markers: tuple = ()
+    marker_where: dict = field(default_factory=dict, compare=False)
+
+    def misnamed_markers(self, marker_names, model="") -> list:
+        """'FILE:LINE: <IKMarkerTask name="X">: no marker of that name in the model MODEL (did you
+        mean 'Y'?)' of each applied marker task naming a marker not in `marker_names`."""
+        known, model = set(marker_names), f" {model}" if model else ""
+        return [f"{self.marker_where.get(n, 'IKTaskSet')}: <IKMarkerTask name=\"{n}\">: no marker of that name in the "
+                f"model{model}{did_you_mean(n, marker_names)}" for n in self.marker_weights if n not in known]
 
 
 @dataclass(frozen=True)
@@ -87,7 +96,7 @@ def task_weight(task, path, apply: bool = True) -> float:
 
 def tasks_from_element(element, path) -> TaskSet:
     """The TaskSet of an <IKTaskSet> element (applied marker weights, coordinate tasks)."""
-    weights, coords, disabled = {}, [], []
+    weights, coords, disabled, where = {}, [], [], {}
     for task in elements(child(element, "objects")):
         name = task.get("name")
         apply = bool_of(task, "apply", True, path)
@@ -95,6 +104,7 @@ def tasks_from_element(element, path) -> TaskSet:
         if task.tag == "IKMarkerTask":
             if apply and weight > 0:
                 weights[name] = weight
+                where[name] = f"{path}:{task.sourceline}"
             else:
                 disabled.append(name)
         elif task.tag == "IKCoordinateTask":
@@ -106,7 +116,7 @@ def tasks_from_element(element, path) -> TaskSet:
                                              f"{path}:{task.sourceline}"))
         else:
             raise OsimParseError(path, f"unknown IK task type {describe(task)}", task.sourceline)
-    return TaskSet(weights, tuple(coords), tuple(disabled))
+    return TaskSet(weights, tuple(coords), tuple(disabled), where)
 
 
 def read_task_set(path) -> TaskSet:

@@ -453,3 +453,65 @@ def test_scale_setup_names_itself_for_missing_files_and_absurd_mass(shared, tmp_
              loader=lambda p: run_scale_setup(p, write=False))
     _refused(_edited(setup, tmp_path / "s2.xml", r"<mass>[^<]*</mass>", "<mass>72600</mass>"), "<mass>", "not plausible",
              error=OsimParseError, loader=lambda p: run_scale_setup(p, write=False))
+
+
+def _run_opensim_ik(osim, setup, folder, name):
+    """OpenSim 4.6's IK tool on `setup` (run from its folder), its motion written to folder/name.mot."""
+    tool = osim.InverseKinematicsTool(str(setup))
+    tool.setResultsDir(str(folder))
+    tool.setOutputMotionFileName(str(folder / f"{name}.mot"))
+    assert tool.run()
+    return read_motion(folder / f"{name}.mot")
+
+
+def test_an_ik_setup_task_naming_a_marker_the_model_lacks_names_its_line(ik_setup, tmp_path, capsys, osim, monkeypatch):
+    """An applied IKMarkerTask naming a marker the model lacks (r_acromiom): OpenSim 4.6's IK tool
+    ignores the task silently, so that r_acromion is not tracked: its motion equals the one with
+    r_acromion's task unapplied. osimcal ignores it too, with a warning naming the setup's line and
+    the marker meant; arm26 is then left 2 markers, which osimcal refuses (exit 2, IK needs 3, where
+    OpenSim runs on 2 with a warning), the error naming the task and its line."""
+    from osimcal import cli
+
+    monkeypatch.chdir(tmp_path)  # OpenSim finds the setup's model from the working directory
+    misnamed = _edited(ik_setup, tmp_path / "misnamed.xml", 'IKMarkerTask name="r_acromion"', 'IKMarkerTask name="r_acromiom"')
+    unapplied = _edited(ik_setup, tmp_path / "unapplied.xml", r"<apply>[^<]*</apply>", "<apply>false</apply>")
+    (tmp_path / "os").mkdir()
+    misnamed_motion, unapplied_motion = (_run_opensim_ik(osim, p, tmp_path / "os", p.stem) for p in (misnamed, unapplied))
+    assert np.array_equal(misnamed_motion.values, unapplied_motion.values)
+    line = _line(misnamed, "r_acromiom")
+    assert cli.main(["-q", "ik", "--setup", str(misnamed), "-o", str(tmp_path / "x.mot")]) == 2
+    err = capsys.readouterr().err
+    told = (f'{misnamed}:{line}: <IKMarkerTask name="r_acromiom">: no marker of that name in the model {tmp_path / "arm26.osim"} '
+            "(did you mean 'r_acromion'?)")
+    assert "leaves 2 tracked markers" in err and f"IK needs 3; {told}" in err, err
+    assert f"warning: {told}: ignored, as OpenSim's IK tool ignores it" in err, err
+
+
+def test_a_misnamed_ik_task_is_ignored_as_opensim_ignores_it(shared, tmp_path, capsys, osim, monkeypatch):
+    """gait2392's subject01 IK setup with the R.Acromium task misspelt (R.Acromiun), 0.5-0.6 s:
+    OpenSim 4.6 ignores the task (its motion equals the one with R.Acromium's task unapplied);
+    osimcal warns naming the setup's line and the marker meant, and tracks the same markers as
+    with the task unapplied (equal motions)."""
+    from osimcal import cli
+
+    (tmp_path / "subject01_simbody.osim").symlink_to(shared("gait2392", "OutputReference", "subject01_simbody.osim"))
+    (tmp_path / "subject01_walk1.trc").symlink_to(shared("gait2392", "subject01_walk1.trc"))
+    monkeypatch.chdir(tmp_path)
+    short = _edited(shared("gait2392", "subject01_Setup_IK.xml"), tmp_path / "short.xml", r"<time_range>[^<]*</time_range>",
+                    "<time_range>0.5 0.6</time_range>")
+    misnamed = _edited(short, tmp_path / "misnamed.xml", 'IKMarkerTask name="R.Acromium"', 'IKMarkerTask name="R.Acromiun"')
+    unapplied = _edited(short, tmp_path / "unapplied.xml", r'(<IKMarkerTask name="R.Acromium">\s*(<!--.*?-->\s*)?<apply>)[^<]*',
+                        r"\1false")
+    (tmp_path / "os").mkdir()
+    theirs_misnamed, theirs_unapplied = (_run_opensim_ik(osim, p, tmp_path / "os", p.stem) for p in (misnamed, unapplied))
+    assert np.array_equal(theirs_misnamed.values, theirs_unapplied.values)
+    motions = {}
+    for setup in (misnamed, unapplied):
+        out = tmp_path / f"{setup.stem}.mot"
+        assert cli.main(["-q", "ik", "--setup", str(setup), "-o", str(out), "--errors", str(tmp_path / f"{setup.stem}.sto")]) == 0
+        motions[setup.stem] = read_motion(out).values
+        err = capsys.readouterr().err
+        if setup is misnamed:
+            assert (f'{misnamed}:{_line(misnamed, "R.Acromiun")}: <IKMarkerTask name="R.Acromiun">: no marker of that name in '
+                    f"the model {tmp_path / 'subject01_simbody.osim'} (did you mean 'R.Acromium'?): ignored, as OpenSim's IK tool ignores it") in err, err
+    assert np.array_equal(motions["misnamed"], motions["unapplied"])
