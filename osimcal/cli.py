@@ -763,8 +763,10 @@ def _add_report(sub) -> None:
     p = _parser(sub, "report", "write report.html/.md, CSV tables and plots of the calibrations in an output folder",
                 "osimcal report out --reference opensim=subject01_scaled.osim --compare opensim_lengths.csv")
     p.add_argument("outdir", help="output folder of 'osimcal calibrate' (with or without --cross)")
-    p.add_argument("--compare", metavar="CSV", help="reference lengths of a second method (rows name,length in m; "
-                                                    "mm when the header says so, e.g. 'name,length_mm'; 1 mm to 3 m) for epsilon_n")
+    p.add_argument("--compare", metavar="CSV", help="reference lengths of a second method for epsilon_n: rows name,length "
+                                                    "in m (mm when the header says so, e.g. 'name,length_mm'; 1 mm to 3 m), "
+                                                    "or another run's report_lengths.csv (its calibrated column, or mean_mm "
+                                                    "over several calibrations)")
     p.add_argument("--reference", action="append", metavar="[LABEL=]MODEL.osim",
                    help="a model to compare lengths with, side by side (OpenSim's scaled model, a true subject; repeat)")
     p.add_argument("--fresh", action="store_true",

@@ -21,7 +21,9 @@ length (proximal joint centre to the child's joint centre, `calibration.json`'s
 
 sigma_n = SD / mean of a length across the calibrations (SD with ddof=1, at least two values);
 epsilon_n = mean over the calibrations of |L_i - L_ref| / L_ref, with L_ref from a second
-method (a CSV of ``name,length`` rows, metres, or millimetres when the header says ``mm``).
+method (a CSV of ``name,length`` rows, metres, or millimetres when the header says ``mm``; or
+another run's ``report_lengths.csv``, its calibrated length or, over several calibrations, their
+mean).
 """
 
 from __future__ import annotations
@@ -183,8 +185,10 @@ PLAUSIBLE_LENGTH_M = (0.001, 3.0)  # a human segment length (m): anything outsid
 
 def read_compare(path) -> dict:
     """Reference lengths {name: m} from a CSV: a header row, then ``name,length`` rows, in m, or in
-    mm when the header says "mm". ConfigError naming the file and row for a length that is not a
-    number or not a plausible human segment length (`PLAUSIBLE_LENGTH_M`)."""
+    mm when the header says "mm"; or osimcal's own report_lengths.csv (header 'length,segment,...'):
+    its calibrated column, or 'mean_mm' over several calibrations (rows without a value skipped).
+    ConfigError naming the file and row for a length that is not a number or not a plausible human
+    segment length (`PLAUSIBLE_LENGTH_M`)."""
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as handle:
@@ -193,21 +197,37 @@ def read_compare(path) -> dict:
         raise ConfigError(f"{path}: cannot read the comparison lengths: {exc}") from None
     if len(rows) < 2:
         raise ConfigError(f"{path}: expected a header row and at least one 'name,length' row")
+    header = [c.strip().lower() for c in rows[0]]
+    if header[:2] == ["length", "segment"] and len(header) > 2:  # a report_lengths.csv
+        column = header.index("mean_mm") if "mean_mm" in header else 2
+        unit = ("mm", f"column '{rows[0][column].strip()}' of osimcal's report_lengths.csv")
+        pairs = [(n, r[0], r[column] if column < len(r) else "") for n, r in enumerate(rows[1:], start=2)]
+        return {name.strip(): _metres(path, n, name, text, unit, f"a number in {unit[1]}, got {text!r}")
+                for n, name, text in pairs if text.strip()}
     in_mm = "mm" in ",".join(rows[0]).lower()
     unit = ("mm", "the header says mm") if in_mm else ("m", "a header naming mm, such as 'name,length_mm', makes them mm")
     out = {}
     for lineno, row in enumerate(rows[1:], start=2):
-        try:
-            value = float(row[1])
-        except (IndexError, ValueError):
-            raise ConfigError(f"{path}: row {lineno}: expected 'name,length' with a number, got {row!r}") from None
-        metres = value * (1e-3 if in_mm else 1.0)
-        lo, hi = PLAUSIBLE_LENGTH_M
-        if not (math.isfinite(metres) and lo < metres <= hi):
-            raise ConfigError(f"{path}: row {lineno} ({row[0].strip()}): {row[1].strip()} {unit[0]} cannot be a human segment "
-                              f"length (expected {lo:g} to {hi:g} m); lengths are read in {unit[0]} ({unit[1]})")
-        out[row[0].strip()] = metres
+        if len(row) < 2:
+            raise ConfigError(f"{path}: row {lineno}: expected 'name,length' with a number, got {row!r}")
+        out[row[0].strip()] = _metres(path, lineno, row[0], row[1], unit, f"'name,length' with a number, got {row!r}")
     return out
+
+
+def _metres(path, lineno: int, name: str, text: str, unit: tuple, expected: str) -> float:
+    """The length (m) of a --compare CSV's cell `text`, read in unit[0] ('m' or 'mm', unit[1] says
+    why); ConfigError naming the file and row when it is not a number (saying it `expected`) or no
+    human segment length."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"{path}: row {lineno}: expected {expected}") from None
+    metres = value * (1e-3 if unit[0] == "mm" else 1.0)
+    lo, hi = PLAUSIBLE_LENGTH_M
+    if not (math.isfinite(metres) and lo < metres <= hi):
+        raise ConfigError(f"{path}: row {lineno} ({name.strip()}): {text.strip()} {unit[0]} cannot be a human segment "
+                          f"length (expected {lo:g} to {hi:g} m); lengths are read in {unit[0]} ({unit[1]})")
+    return metres
 
 
 def repeatability(values, reference: float | None = None) -> dict:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from osimcal import cli
+from osimcal.errors import ConfigError
 from osimcal.mocap import read_motion, write_motion
 from osimcal.report import write_report
 
@@ -110,6 +111,35 @@ def test_convergence_and_markers_from_the_files(cross_outdir):
         assert float(row["mean_mm"]) == pytest.approx(np.mean(values), abs=1e-5)
     means = [float(r["mean_mm"]) for r in markers]
     assert means == sorted(means, reverse=True)
+
+
+def test_a_report_compares_with_another_run_s_report_lengths_csv(cross_outdir, tmp_path, capsys):
+    """qa27 F14: osimcal's own report_lengths.csv was refused as --compare ("expected 'name,length'");
+    it is read as lengths in mm: over several calibrations their mean_mm, of one calibration its
+    calibrated column (not the interval, uniform or generic ones), rows without a value skipped."""
+    from osimcal.report.lengths import read_compare
+
+    out = tmp_path / "copy"
+    shutil.copytree(cross_outdir, out)
+    own = tmp_path / "other_run_lengths.csv"
+    shutil.copy(cross_outdir / "report_lengths.csv", own)
+    assert cli.main(["report", str(out), "--compare", str(own)]) == 0, capsys.readouterr().err
+    before = {r["length"]: r for r in read_csv(own)}
+    after = {r["length"]: r for r in read_csv(out / "report_lengths.csv")}
+    assert before.keys() == after.keys()
+    for name, row in after.items():
+        assert float(row["reference_mm"]) == pytest.approx(float(before[name]["mean_mm"]), abs=1e-6)
+        values = np.array([float(row[f"{p}_mm"]) for p in PARTS])
+        mean = float(before[name]["mean_mm"])
+        assert float(row["epsilon_n_pct"]) == pytest.approx(100 * np.mean(np.abs(values - mean) / mean), abs=1e-4)
+    one = tmp_path / "one.csv"
+    one.write_text("length,segment,walk_mm,ci95_low_mm,ci95_high_mm,determined,uniform_mm,generic_mm\n"
+                   "thigh R,femur_r->tibia_r,271.258905,268.351372,274.166438,measured,260.446273,395.846274\n"
+                   "pelvis->torso,,,,,,97.1,140.2\n")
+    assert read_compare(one) == {"thigh R": pytest.approx(0.271258905)}
+    one.write_text("length,segment,walk_mm\nthigh R,femur_r->tibia_r,271.2 mm\n")
+    with pytest.raises(ConfigError, match=r"one.csv: row 2: expected a number in column 'walk_mm' of osimcal's report_lengths.csv, got '271.2 mm'"):
+        read_compare(one)
 
 
 def test_report_later_on_its_own_with_a_second_method(cross_outdir, tmp_path, capsys):
