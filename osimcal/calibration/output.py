@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..atomic import atomic_write
+from ..errors import OsimcalWarning
 from ..health import calibration_health, final_errors, median_tilt, off_markers_and_frames, undetermined_counts
 from ..ik import write_ik_outputs
 from ..mesh.lookup import copy_model_meshes
@@ -131,13 +133,18 @@ def write_calibration(result: CalibrationResult, outdir, *, inputs: dict | None 
     files (model, trials, static: `result.setup`, the trials' IK) and `input_files` are never
     overwritten. A result whose inputs were files records them in calibration.json and
     setup_calibrate.xml (so a rerun or a report finds them), and its mass scales the model, unless
-    `inputs` / `mass` are given."""
+    `inputs` / `mass` are given; any other result writes no setup_calibrate.xml, and a warning says why."""
     outdir = Path(outdir)
     check_trial_names(result.ik)  # before the folder is made
     protected = _input_files(result, input_files)
     with claim_output_folder(outdir, overwrite=overwrite, inputs=protected, words=API) as staging:
         written = write_calibration_files(result, staging, inputs=inputs, input_files=input_files, mass=mass,
                                           model_name=model_name)
+    if result.setup is None:
+        why = ("the model was built in memory" if result.generic.path is None
+               else "the trials were given as MarkerTrajectories or named in a dict, not as a list of trial files")
+        warnings.warn(f"{outdir}: no setup_calibrate.xml written: {why}, so there is no trial file a rerun "
+                      "(osimcal calibrate --setup) could read; calibration.json records the run", OsimcalWarning, stacklevel=2)
     return [outdir / Path(p).relative_to(staging) for p in written]
 
 

@@ -116,3 +116,32 @@ def test_a_python_api_run_records_its_inputs_as_the_cli_does(shared, tmp_path):
     assert setup.marker_set_file == case("gait2392_Scale_MarkerSet.xml").resolve()
     written = load_model(next((tmp_path / "api").glob("*_calibrated.osim")))
     assert sum(b.mass for b in written.bodies) == pytest.approx(72.6, rel=1e-9)
+
+
+def test_write_calibration_says_why_it_writes_no_setup(shared, tmp_path):
+    """qa27 F14: a result calibrated on {name: MarkerTrajectories} writes no setup_calibrate.xml
+    (there is no trial file to rerun); write_calibration said nothing. It warns, naming why; a run
+    on trial files writes the setup and no such warning (arm26, 8 frames)."""
+    import warnings
+
+    from osimcal.calibration import CalibrationOptions, calibrate, write_calibration
+    from osimcal.errors import OsimcalWarning
+    from osimcal.mocap import read_markers
+
+    model, trial = shared("arm26", "arm26.osim"), shared("arm26", "arm26_elbow_flex.trc")
+    options = CalibrationOptions(frames=8, polish_frames=10, holdout=False, max_iterations=1)
+    for trials, folder in (({"elbow": read_markers(trial)}, tmp_path / "dict"), ([trial], tmp_path / "files")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = calibrate(model, trials, options=options)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", OsimcalWarning)
+            written = write_calibration(result, folder)
+        told = [str(w.message) for w in caught if "setup_calibrate.xml" in str(w.message)]
+        if folder.name == "dict":
+            assert told == [f"{folder}: no setup_calibrate.xml written: the trials were given as MarkerTrajectories or named "
+                            "in a dict, not as a list of trial files, so there is no trial file a rerun (osimcal calibrate "
+                            "--setup) could read; calibration.json records the run"], told
+            assert not (folder / "setup_calibrate.xml").exists() and (folder / "calibration.json") in written
+        else:
+            assert told == [] and (folder / "setup_calibrate.xml") in written
