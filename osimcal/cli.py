@@ -22,6 +22,9 @@ __all__ = ["main", "build_parser"]
 EXIT_BAD_INPUT = 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that went away
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+ROTATE_HELP = ("lab axes to OpenSim's Y-up frame: 'zup' (a Z-up lab: (x,y,z)->(x,z,-y)), 'yup' or 'none' (as they are), "
+               "or the nine numbers of a row-major rotation matrix, separated by commas or spaces ('1,0,0,0,0,1,0,-1,0')")
+"""The --rotate help of every command that reads a trial (`osimcal.mocap.lab_rotation`)."""
 KEEP_PREFIX_HELP = "keep Subject: label prefixes (S1:RASI), for a trial whose subjects or objects share labels"
 
 
@@ -319,7 +322,7 @@ def _add_ik(sub) -> None:
     p.add_argument("--end", type=float, help="last time (s)")
     p.add_argument("--errors", help="write per-frame and per-marker errors to this .sto")
     p.add_argument("--weight", action="append", metavar="MARKER=W", help="weight of one marker (repeat); the others keep theirs (the --tasks or setup's IKTaskSet, else 1); W=0 leaves the marker out")
-    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers, comma- or space-separated (see convert)")
+    p.add_argument("--rotate", help=ROTATE_HELP)
     p.add_argument("--keep-prefix", action="store_true", help=KEEP_PREFIX_HELP)
     p.add_argument("--accept-poor", action="store_true", help="exit 0 even when the result is flagged as not trustworthy")
     _add_overwrite(p)
@@ -561,7 +564,7 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--weight", action="append", metavar="MARKER=W",
                    help="weight of one marker in the IK and the geometric stage (repeat); the others keep theirs "
                         "(the setup's IKTaskSet, else 1); W=0 leaves the marker out")
-    p.add_argument("--rotate", help="lab axes to OpenSim's: 'zup', 'none' or 9 numbers of a row-major matrix, comma- or space-separated")
+    p.add_argument("--rotate", help=ROTATE_HELP)
     p.add_argument("--filter", type=float, metavar="HZ", help="low-pass the markers (4th-order zero-lag Butterworth)")
     p.add_argument("-o", "--output", help="output folder (default: the setup's results_directory, else calibration_out)")
     p.add_argument("--overwrite", action="store_true",
@@ -616,12 +619,7 @@ def _add_convert(sub) -> None:
                 "osimcal convert trial.c3d -o trial.trc --rotate zup --filter 6")
     p.add_argument("input", help="input file (.c3d, .trc or .osim)")
     p.add_argument("-o", "--output", required=True, help="output file (.trc; for a model .glb/.gltf or .osim)")
-    p.add_argument(
-        "--rotate",
-        default=None,
-        help="lab axes to OpenSim's Y-up frame: 'zup' ((x,y,z)->(x,z,-y)), 'none', "
-        "or the nine numbers of a row-major rotation matrix, separated by commas or spaces ('1,0,0,0,0,1,0,-1,0')",
-    )
+    p.add_argument("--rotate", default=None, help=ROTATE_HELP)
     p.add_argument("--filter", type=float, default=None, metavar="HZ",
                    help="zero-lag 4th-order Butterworth low-pass cut-off (Hz)")
     p.add_argument("--fill-gaps", type=int, default=0, metavar="FRAMES",

@@ -218,3 +218,22 @@ def test_options_may_come_between_the_positionals(capsys):
         build_parser(argv).parse_args(argv)
     err = capsys.readouterr().err
     assert info.value.code == 2 and "usage: osimcal ik" in err and "osimcal ik: error: unrecognized arguments: --bogus" in err, err
+
+
+def test_every_rotate_option_has_one_help_naming_every_form():
+    """qa27 F14: `--rotate yup` is accepted (identity) but --help named only 'zup', 'none' or 9
+    numbers, in three different texts (ik, calibrate, convert). One text, naming 'yup' too; each
+    form it names is read as it says."""
+    import argparse
+
+    from osimcal.mocap import lab_rotation
+
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {name: a.help for name, p in sub.choices.items() for a in p._actions if "--rotate" in a.option_strings}
+    assert set(helps) == {"ik", "calibrate", "convert"} and len(set(helps.values())) == 1, helps
+    text = helps["ik"]
+    assert all(f"'{form}'" in text for form in ("zup", "yup", "none", "1,0,0,0,0,1,0,-1,0")), text
+    assert np.array_equal(lab_rotation("yup"), np.eye(3)) and np.array_equal(lab_rotation("none"), np.eye(3))
+    p = np.array([1.0, 2.0, 3.0])
+    assert np.array_equal(lab_rotation("zup") @ p, [1.0, 3.0, -2.0])
+    assert np.array_equal(lab_rotation("1,0,0,0,0,1,0,-1,0"), lab_rotation("zup"))
