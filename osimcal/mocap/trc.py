@@ -424,7 +424,25 @@ def read_trc_arrays(path, chunk_frames: int = DEFAULT_CHUNK):
         stop = start + chunk.n_frames
         times[start:stop], positions[start:stop] = chunk.times, chunk.positions
         start = stop
+    _warn_zero_samples(positions, first)
     return times, positions, first
+
+
+def _warn_zero_samples(positions, trial) -> None:
+    """Warn, naming the markers and their frames (rows from 0), where a marker sits exactly at
+    (0, 0, 0) but elsewhere not: missing samples some exporters write as zeros, which OpenSim (and
+    so osimcal) reads as data at the lab origin."""
+    from ..health import frame_runs, runs_text
+
+    zero = (positions == 0.0).all(axis=2)
+    odd = [k for k in np.flatnonzero(zero.any(axis=0)) if not zero[:, k].all()]
+    if not odd:
+        return
+    shown = "; ".join(f"{trial.names[k]} in frames {runs_text(frame_runs(zero[:, k]), 3)}" for k in odd[:3])
+    more = f" (and {len(odd) - 3} other markers)" if len(odd) > 3 else ""
+    warnings.warn(f"{trial.source}: markers exactly at (0, 0, 0): {shown}{more}: missing samples written as zeros? "
+                  "They are read as data at the lab origin, as OpenSim reads them; leave the cells empty to mark "
+                  "them missing", OsimcalWarning, stacklevel=3)
 
 
 def _format_number(value: float) -> str:

@@ -309,3 +309,16 @@ def test_a_time_column_in_milliseconds_is_bad_input(tmp_path):
         read_trc(path)
     path.write_text(trc_text(["A"], rows, rate=60))
     assert read_trc(path).rate == pytest.approx(60.0, rel=1e-3)
+
+
+def test_samples_written_as_zeros_are_named(tmp_path):
+    """A marker exactly at (0, 0, 0) in some frames is read as data (as OpenSim reads it), with a warning
+    naming the marker and frames (qa27r R6: only IK's health said 'off by 958 mm ... lost, stuck')."""
+    values = np.arange(60.0).reshape(10, 6) + 100.0
+    values[3:6, 3:6] = 0.0
+    path = tmp_path / "zeros.trc"
+    path.write_text(trc_text(["A", "B"], trc_rows(values)))
+    with pytest.warns(OsimcalWarning, match=r"zeros.trc: markers exactly at \(0, 0, 0\): B in frames 3-5: missing "
+                                            "samples written as zeros"):
+        trial = read_trc(path)
+    assert (trial.positions[3:6, 1] == 0).all()
