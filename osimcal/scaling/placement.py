@@ -134,6 +134,9 @@ def place_markers(model, trial: MarkerTrajectories, tasks, time_range=None, *, c
     set_defaults : also write the static pose as the coordinates' default values.
     """
     target, moved_to = static_pose(trial, time_range, max_marker_movement)
+    for text in tasks.misnamed_markers(model.marker_names):  # OpenSim 4.6's ScaleTool ignores such a task silently
+        warnings.warn(f"{text}: ignored, as OpenSim's ScaleTool ignores it (a model marker without an applied task is "
+                      "not tracked)", OsimcalWarning, stacklevel=2)
     weights = _weights(model, target, tasks)
     if not weights:
         raise ConfigError(f"{trial.source or 'static trial'}: no marker of the trial matches a model marker of '{model.name}'")

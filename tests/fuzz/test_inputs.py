@@ -515,3 +515,36 @@ def test_a_misnamed_ik_task_is_ignored_as_opensim_ignores_it(shared, tmp_path, c
             assert (f'{misnamed}:{_line(misnamed, "R.Acromiun")}: <IKMarkerTask name="R.Acromiun">: no marker of that name in '
                     f"the model {tmp_path / 'subject01_simbody.osim'} (did you mean 'R.Acromium'?): ignored, as OpenSim's IK tool ignores it") in err, err
     assert np.array_equal(motions["misnamed"], motions["unapplied"])
+
+
+def test_a_misnamed_scale_placement_task_is_ignored_as_opensim_ignores_it(shared, tmp_path, capsys, osim, monkeypatch):
+    """gait2392's subject01 scale setup with the MarkerPlacer's R.Acromium task misspelt
+    (R.Acromiun): OpenSim 4.6's ScaleTool ignores the task silently (its placed markers equal those
+    with R.Acromium's task unapplied); osimcal ignores it too (equal placed markers), with a warning
+    naming the setup's line and the marker meant."""
+    from osimcal import cli
+
+    for name in ("gait2392_simbody.osim", "gait2392_Scale_MarkerSet.xml", "subject01_static.trc"):
+        (tmp_path / name).symlink_to(shared("gait2392", name))
+    monkeypatch.chdir(tmp_path)
+    setups = {}
+    for stem in ("misnamed", "unapplied"):
+        path = _edited(shared("gait2392", "subject01_Setup_Scale.xml"), tmp_path / f"{stem}.xml", "subject01_simbody.osim",
+                       f"{stem}.osim")
+        if stem == "misnamed":
+            setups[stem] = _edited(path, path, 'IKMarkerTask name="R.Acromium"', 'IKMarkerTask name="R.Acromiun"')
+        else:
+            setups[stem] = _edited(path, path, r'(<IKMarkerTask name="R.Acromium">\s*(<!--.*?-->\s*)?<apply>)[^<]*', r"\1false")
+    placed = {}
+    for stem, setup in setups.items():
+        assert osim.ScaleTool(str(setup)).run()
+        theirs = load_model(tmp_path / f"{stem}.osim")
+        assert cli.main(["-q", "scale", "--setup", str(setup), "-o", str(tmp_path / f"ours_{stem}")]) == 0
+        err = capsys.readouterr().err
+        ours = load_model(tmp_path / f"ours_{stem}" / f"{stem}.osim")
+        placed[stem] = (theirs.marker_positions(theirs.default_q[None]), ours.marker_positions(ours.default_q[None]))
+        told = (f'{setup}:{_line(setup, "R.Acromiun") if stem == "misnamed" else 0}: <IKMarkerTask name="R.Acromiun">: no '
+                "marker of that name in the model (did you mean 'R.Acromium'?): ignored, as OpenSim's ScaleTool ignores it")
+        assert (told in err) == (stem == "misnamed"), err
+    assert np.array_equal(placed["misnamed"][0], placed["unapplied"][0])  # OpenSim: the same markers placed
+    assert np.array_equal(placed["misnamed"][1], placed["unapplied"][1])  # osimcal too
