@@ -17,7 +17,9 @@ before the first space, tab or '='. ``inDegrees`` (case-sensitive) with ``yes`` 
 means degrees, any other value radians; without it a file is in radians, except that a ``.mot``
 with no ``version`` line (or ``version=0``: SIMM) is in degrees. One deliberate difference: Storage
 reads such a SIMM ``.mot`` as degrees even when its header says ``inDegrees=no``; here the header
-is believed (as OpenSim's TimeSeriesTable tools do), with a warning. A warning also says when
+is believed (as OpenSim's TimeSeriesTable tools do), with a warning. A file Storage cannot read (no
+``version`` above 1 and no ``nRows``/``nColumns`` line) is read as TimeSeriesTable reads it: degrees
+only for the exact line ``inDegrees=yes``. A warning also says when
 OpenSim's TimeSeriesTable readers (degrees only for ``inDegrees=yes`` exactly) would disagree, when
 a key of another case (``indegrees``) is ignored, and when a ``.mot`` without ``inDegrees`` is read
 as radians.
@@ -123,12 +125,15 @@ def _version(rest: str) -> int:
 
 def _degree_lines(lines, path):
     """(version, inDegrees value or None, its line, (line, text) of a key of another case or None,
-    True when an exact ``inDegrees=yes`` line is there) of header `lines`, read as Storage reads them."""
-    version, flag, where, ignored, exact = 0, None, None, None, False
+    True when an exact ``inDegrees=yes`` line is there, True when a row or column count is given)
+    of header `lines`, read as Storage reads them."""
+    version, flag, where, ignored, exact, counted = 0, None, None, None, False, False
     for n, line in lines:
         key, rest = _storage_field(line)
         if key == "version":
             version = _version(rest)
+        elif key in ("nr", "nRows", "datarows", "nc", "nColumns", "datacolumns"):
+            counted = counted or _version(rest) >= 1
         elif key == "inDegrees":
             flag, where = rest, n
             if flag.lower() not in ("yes", "y", "no", "n", "true", "false", "1", "0"):
@@ -140,19 +145,26 @@ def _degree_lines(lines, path):
         raw_key, sep, value = line.partition("=")
         if sep and raw_key == "inDegrees":
             exact = value.strip() == "yes"  # what STOFileAdapter + TimeSeriesTable tools take as degrees
-    return version, flag, where, ignored, exact
+    return version, flag, where, ignored, exact, counted
 
 
 def _in_degrees(lines, path) -> bool:
     """The degrees flag of header `lines` [(line number, stripped text)] (see the module docstring);
     warns where OpenSim's readers disagree or ignore a line."""
-    version, flag, where, ignored, exact = _degree_lines(lines, path)
+    version, flag, where, ignored, exact, counted = _degree_lines(lines, path)
     mot = ".mot" in os.path.basename(str(path)).lower()
-    simm = version < 1 and mot
     said = flag is not None and flag.lower() in ("yes", "y")
-    degrees = said if flag is not None else simm
     notes = [] if ignored is None else [f"line {ignored[0]} {ignored[1]!r} is ignored, as OpenSim ignores it (its "
                                         "key is 'inDegrees', case-sensitive)"]
+    if version <= 1 and not counted:  # Storage refuses it ('Failed to parse headers'): as TimeSeriesTable reads it
+        if notes or (flag is None and mot) or (flag is not None and (flag not in ("yes", "no") or said != exact)):
+            notes.append(f"no nRows/nColumns line and no version line above 1, so OpenSim's Storage cannot read it: "
+                         f"{'degrees' if exact else 'radians'}, as OpenSim's TimeSeriesTable reads it (degrees only "
+                         "for the exact line inDegrees=yes)")
+        _warn_degrees(path, notes)
+        return exact
+    simm = version < 1 and mot
+    degrees = said if flag is not None else simm
     if flag is None and simm:
         notes.append("no inDegrees line: degrees, as OpenSim's Storage reads a .mot without a version line (SIMM); "
                      "OpenSim's TimeSeriesTable tools (TableProcessor, Moco) would read radians")
@@ -168,10 +180,15 @@ def _in_degrees(lines, path) -> bool:
             notes.append(f"line {where} says radians, as read here and by OpenSim's TimeSeriesTable tools, but "
                          "OpenSim's Storage (GUI, AnalyzeTool, IK coordinate file) reads a .mot without a version "
                          "line as degrees whatever it says: add version=1 to the header")
+    _warn_degrees(path, notes)
+    return degrees
+
+
+def _warn_degrees(path, notes: list) -> None:
+    """One warning of `notes` about a file's degrees flag (none when empty)."""
     if notes:
         warnings.warn(f"{path}: {'; '.join(notes)}. Write inDegrees=yes or inDegrees=no (after version=1) for "
-                      "every reader to agree", OsimcalWarning, stacklevel=3)
-    return degrees
+                      "every reader to agree", OsimcalWarning, stacklevel=4)
 
 
 def _read_header(handle, path):

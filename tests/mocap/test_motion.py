@@ -159,7 +159,7 @@ def test_write_motion_rejects_bad_input(tmp_path):
 # radians line of a SIMM .mot (no version line), where osimcal believes the line (as TimeSeriesTable does).
 FORMS = {"simm": ["walk", "nRows=2", "nColumns=3"], "v0": ["walk", "version=0", "nRows=2", "nColumns=3"],
          "v1": ["walk", "version=1", "nRows=2", "nColumns=3"],
-         "4x": ["version=3", "OpenSimVersion=4.6", "DataType=double"]}
+         "4x": ["version=3", "OpenSimVersion=4.6", "DataType=double"], "bare": ["walk", "DataType=double"]}
 FLAGS = {"none": [], "yes": ["inDegrees=yes"], "no": ["inDegrees=no"], "Yes": ["inDegrees=Yes"], "y": ["inDegrees=y"],
          "true": ["inDegrees=true"], "1": ["inDegrees=1"], "lower_no": ["indegrees=no"],
          "lower_yes": ["indegrees=yes"], "spaced": ["inDegrees = yes"], "angles": ["Angles are in degrees."],
@@ -174,9 +174,14 @@ def test_degrees_flag_is_read_as_opensim_storage_reads_it(osim, tmp_path, form, 
 
     path = tmp_path / f"{form}_{flag}{ext}"
     path.write_text("\n".join(FORMS[form] + FLAGS[flag] + ["endheader", BODY]))
-    storage = osim.Storage(str(path)).isInDegrees()
     table = osim.TimeSeriesTable(str(path))
     exact_yes = table.hasTableMetaDataKey("inDegrees") and table.getTableMetaDataAsString("inDegrees") == "yes"
+    if form == "bare":  # no version, no nRows/nColumns: Storage refuses the file, TimeSeriesTable reads it
+        with pytest.raises(Exception):
+            osim.Storage(str(path))
+        storage = exact_yes
+    else:
+        storage = osim.Storage(str(path)).isInDegrees()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ours = read_motion(path).in_degrees
@@ -193,6 +198,8 @@ def test_degrees_flag_is_read_as_opensim_storage_reads_it(osim, tmp_path, form, 
         assert any("is ignored, as OpenSim ignores it" in m for m in said)
     if flag in ("yes", "no") and not simm_radians:
         assert not said
+    if form == "bare" and (storage != exact_yes or flag not in ("yes", "no", "angles_rad", "none")):
+        assert any("OpenSim's Storage cannot read it" in m for m in said)
 
 
 def test_a_4x_sto_without_indegrees_is_radians_as_opensim_writes_it(osim, tmp_path):
