@@ -3,6 +3,7 @@ subject's height, calibrate, write the outputs and the filled-in setup."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import warnings
 from pathlib import Path
@@ -130,36 +131,56 @@ def calibrate(model, trials=(), *, static=None, static_time_range=None, markers=
     given = _given_files(model, markers, trials, static)
     trials = _named_trials(trials, static, rotate)
     given_options = options
-    if isinstance(model, (str, Path)):
-        model = load_model(model, markers=markers)
-    if height is not None:
-        height = check_height(height)
-    if model_height is not None:
-        model_height = check_height(model_height, "model height")
-    options = _with_model_files(options, model)
-    named = {name: prepare_trial(trial, rotate=rotate, filter_hz=filter_hz) for name, trial in trials.items()}
-    static_named = None
-    if static is not None:
-        static_named = static_name(static, named)
-        named[static_named] = prepare_trial(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
-    if not named:
-        raise ConfigError("calibration needs at least one trial")
-    for trial in named.values():
-        check_trial_size(model, trial)
-        check_vertical(trial, height or NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
-        if any(trial.metadata.get("empty_frames", (0, 0))):
-            warnings.warn(f"{trial.source or 'trial'}: {empty_frames_text(trial.metadata['empty_frames'])}", OsimcalWarning, stacklevel=2)
+    read = []  # the reading's warnings, kept with the calibration's own
+    with _kept_warnings(read):
+        if isinstance(model, (str, Path)):
+            model = load_model(model, markers=markers)
+        if height is not None:
+            height = check_height(height)
+        if model_height is not None:
+            model_height = check_height(model_height, "model height")
+        options = _with_model_files(options, model)
+        named = {name: prepare_trial(trial, rotate=rotate, filter_hz=filter_hz) for name, trial in trials.items()}
+        static_named = None
+        if static is not None:
+            static_named = static_name(static, named)
+            named[static_named] = prepare_trial(static, rotate=rotate, filter_hz=filter_hz, time_range=static_time_range)
+        if not named:
+            raise ConfigError("calibration needs at least one trial")
+        for trial in named.values():
+            check_trial_size(model, trial)
+            check_vertical(trial, height or NOMINAL_HEIGHT_M)  # a Z-up trial not rotated: said before the run
+            if any(trial.metadata.get("empty_frames", (0, 0))):
+                warnings.warn(f"{trial.source or 'trial'}: {empty_frames_text(trial.metadata['empty_frames'])}", OsimcalWarning,
+                              stacklevel=2)
     factor, start, notes = starting_factor(model, named, static_named, options.weights, height, model_height, geometry)
     for note in notes:
         warnings.warn(note, OsimcalWarning, stacklevel=2)
     result = calibrate_trials(model, named, static=static_named, uniform_factor=factor, options=options, progress=progress,
                               height=height, start=start)
-    result.warnings[:0] = notes
+    result.warnings[:0] = read + notes
     if given is not None:
         result.setup = CalibrationSetup(**given, static_time_range=static_time_range, height=height, model_height=model_height,
                                         geometry=tuple(Path(g) for g in geometry), mass=mass, lab_axes=rotate,
                                         filter_cutoff=filter_hz, options=given_options)
     return result
+
+
+@contextlib.contextmanager
+def _kept_warnings(kept: list):
+    """The OsimcalWarnings raised inside (reading the model and the trials), their texts appended
+    to `kept`; every warning raised inside is passed on as it was raised when the block ends,
+    also when it ends by an error."""
+    caught = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield
+    finally:
+        for w in caught:
+            if issubclass(w.category, OsimcalWarning) and str(w.message) not in kept:
+                kept.append(str(w.message))
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _named_trials(trials, static, rotate) -> dict:

@@ -147,3 +147,15 @@ def test_a_trial_file_given_twice_is_refused(arm, tmp_path, capsys):
     assert f"trial file {trial} is given twice" in capsys.readouterr().err and not out.exists()
     assert cli.main(["-q", "calibrate", str(model), str(trial), "--cross", str(link), "-o", str(out)]) == 2
     assert f"trial file {link} is given twice (as {trial})" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_warnings_of_reading_the_trials_are_kept_with_the_calibration(arm):
+    """A hole in a trial's time column, filtered run by run, is said while the trial is read: the
+    warning is raised as before and kept in the result (calibration.json, the report), as the
+    calibration's own are; it was shown but missing from the result's count and files."""
+    trial = osimcal.read_markers(arm[1])
+    keep = np.r_[0:20, 40:trial.n_frames]
+    holed = dataclasses.replace(trial, times=trial.times[keep], positions=trial.positions[keep])
+    with pytest.warns(OsimcalWarning, match="the time column jumps"):
+        result = osimcal.calibrate(arm[0], {"holed": holed}, filter_hz=6.0, options=OPTIONS)
+    assert [w for w in result.warnings if "the time column jumps" in w]
