@@ -87,7 +87,8 @@ def test_readme_commands_in_a_fresh_venv(clone):
     done = _bash(first, clone)
     assert "running the default job" in done.stdout
     _check_default_job(clone / "osimcal_output" / "sample_calibration", done.stdout)
-    done = _bash(second, clone, PYTEST_ADDOPTS="-p no:cacheprovider tests/test_cli.py -k 'version or help'")
+    done = _bash(second, clone, PYTEST_ADDOPTS="-p no:cacheprovider tests/test_cli.py::test_version "
+                                               "tests/test_cli.py::test_help_has_every_command_and_an_example_each")
     assert re.search(r"\b2 passed\b", done.stdout) and "failed" not in done.stdout, done.stdout[-1500:]
 
 
