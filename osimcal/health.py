@@ -394,8 +394,9 @@ def _size_reference(summary: dict) -> tuple[float, str]:
     height gives, when the markers agree with it (`_start_check`: a child's whole body is small,
     not its segments), else 1, the generic model."""
     start = summary.get("start") or {}
-    factor, by_height = start.get("factor"), start.get("height_factor")
-    if factor and by_height and abs(factor / by_height - 1.0) <= HEIGHT_START_MISMATCH[1 if start.get("model_height_rough") else 0]:
+    agreement = _height_agreement(start)
+    if agreement is not None and agreement[0] <= agreement[1]:
+        by_height = start["height_factor"]
         return float(by_height), f"the {by_height:.3g} the subject's height gives"
     return 1.0, "the generic model"
 
@@ -479,13 +480,22 @@ HEIGHT_START_MISMATCH = (0.10, 0.20)
 inputs are taken to disagree (a wrong height, wrong marker units, another subject's trial)."""
 
 
-def _start_check(summary: dict) -> dict:
-    start = summary.get("start") or {}
+def _height_agreement(start: dict) -> tuple[float, float] | None:
+    """(gap, limit): how far the fitted uniform factor lies from the height's, as a fraction, and
+    how far it may (`HEIGHT_START_MISMATCH`); None without a height."""
     factor, by_height = start.get("factor"), start.get("height_factor")
     if not factor or not by_height:
+        return None
+    return abs(factor / by_height - 1.0), HEIGHT_START_MISMATCH[1 if start.get("model_height_rough") else 0]
+
+
+def _start_check(summary: dict) -> dict:
+    start = summary.get("start") or {}
+    agreement = _height_agreement(start)
+    if agreement is None:
         return {}
-    limit = HEIGHT_START_MISMATCH[1 if start.get("model_height_rough") else 0]
-    gap = abs(factor / by_height - 1.0)
+    gap, limit = agreement
+    factor, by_height = start["factor"], start["height_factor"]
     return {"start": _check(gap <= limit, f"the subject height and the markers disagree by {100 * gap:.0f} % (uniform factor "
                                           f"{by_height:.3f} from the height, {factor:.3f} fitted to the markers): a wrong height, "
                                           "wrong marker units, or a model height measured short (--model-height, --geometry)",

@@ -185,8 +185,8 @@ def _tracked_markers(model, trial: MarkerTrajectories, weights):
 
 
 def _weights_text(weights: dict, model_names: set, trial_names: set) -> str:
-    """What of `weights` left no marker to track: '; weights given for N markers (only those are
-    tracked): none in the model: R.ASISS (did you mean 'R.ASIS'?) ...'."""
+    """What of `weights` left no marker to track: '; weights were given for N marker(s), and only
+    those are tracked: not in the model: R.ASISS (did you mean 'R.ASIS'?); ...'."""
     unknown = [f"{n}{did_you_mean(n, model_names)}" for n in weights if n not in model_names]
     no_data = [n for n in weights if n in model_names and n not in trial_names]
     zero = [n for n, w in weights.items() if w == 0 and n in model_names and n in trial_names]
